@@ -176,9 +176,12 @@ class SimLidar:
             self.status.count_error("no_pose", n)
             log.debug("sim_lidar_no_pose", error=str(exc))
             return []
-        return self._make(times, pose)
+        return self._make(times, pose, stamp=now)
 
-    def _make(self, times: np.ndarray, pose: Pose) -> list[Reading]:
+    def _make(self, times: np.ndarray, pose: Pose, stamp: float | None = None) -> list[Reading]:
+        """Readings pointed as the schedule was at ``times``, ranged from ``pose``; each is stamped
+        ``stamp`` (default: its own time), when it is handed over, as hardware drivers stamp receipt:
+        a batch is ranged from the pose of its hand-over, so that is the instant it describes."""
         dirs = [self.schedule.at(float(t)) for t in times]
         az = np.array([d.azimuth_deg for d in dirs])
         el = np.array([d.elevation_deg for d in dirs])
@@ -205,7 +208,7 @@ class SimLidar:
                     rng = None
             signal = 0.0 if rng is None else max(0.05, 1.0 - rng / self.max_range_m)
             self.status.count_reading(t)
-            out.append(Reading(t, d.azimuth_deg, d.elevation_deg, rng, signal))
+            out.append(Reading(t if stamp is None else stamp, d.azimuth_deg, d.elevation_deg, rng, signal))
         return out
 
     def _spike_for(self, sector: str) -> float | None:

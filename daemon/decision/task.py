@@ -232,8 +232,10 @@ class DecisionTask:
             tg.create_task(self._tick_loop(), name="decision-tick")
 
     async def _sweep_loop(self) -> None:
+        seq = self.reader.sweep.seq
         while not self.completed.is_set():
-            sweep = await self.reader.changed(bits_only=True)
+            sweep = await self.reader.changed(seq, bits_only=True)  # a change during on_sweep is not missed
+            seq = sweep.seq
             try:
                 await self.on_sweep(sweep)
             except Exception as exc:  # one bad decision must not end the avoidance loop
@@ -440,15 +442,19 @@ class DecisionTask:
                                    next_tp=remaining[rr.next_tp] if remaining else None)
         self.reroutes += 1
         self.temporary_xy.extend(map(tuple, rr.temporary_xy.tolist()))
-        worker_job = asyncio.create_task(self._replan(epoch, rr, remaining)) if remaining else None
+        # Reflex: Table 1's manoeuvre goes on the wire first; the NN route is built while it flies.
+        reflex = asyncio.create_task(self._reflex(row, rr.temporary_xy[0], s.alt_rel_m, t_reading), name="reflex")
+        worker_job = None
         try:
-            nn_plan = self._nn_plan(epoch, rr, remaining) if remaining else RoutePlan(epoch, "nn", tuple(
+            await asyncio.sleep(0)  # the reflex task sends its command in its first step
+            detour = self._detour_legs(rr, remaining) if remaining else []
+            worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
+            nn_plan = self._nn_plan(epoch, rr, remaining, detour) if remaining else RoutePlan(epoch, "nn", tuple(
                 self._with_frame([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
             self._pending, self._pending_try_t = (nn_plan, 1), time.monotonic()
-            # Reflex: Table 1's manoeuvre, now.
             try:
-                await self._reflex(row, rr.temporary_xy[0], s.alt_rel_m, t_reading)
+                await reflex
             except (LinkError, TimeoutError) as exc:  # the NN route below still takes the aircraft round
                 self.events.emit("reflex_failed", epoch=epoch, error=str(exc))
             self.events.emit("reroute", epoch=epoch, side=rr.side, next_tp=self.labels[remaining[rr.next_tp]]
@@ -486,8 +492,9 @@ class DecisionTask:
                     self.latency.sga.append(time.monotonic() - t_reading)
                     self.events.emit("sga_active", epoch=epoch, ms=round((time.monotonic() - t_reading) * 1000, 1))
         finally:
-            if worker_job is not None and not worker_job.done():
-                worker_job.cancel()
+            for job in (reflex, worker_job):
+                if job is not None and not job.done():
+                    job.cancel()
 
     def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
         """Points of the route after the detour: the NN's next TP first, the other TPs, Home last."""
@@ -512,14 +519,14 @@ class DecisionTask:
         tp_of_point = {k: tp for k, tp in enumerate(order)}
         return legs_from_route(xy[:-1], index[:-1], tp_of_point)
 
-    def _nn_plan(self, epoch: int, rr: Any, remaining: list[int]) -> RoutePlan:
+    def _nn_plan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> RoutePlan:
         points, order = self._from_next_tp(rr, remaining)
         route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
                            obstacles=self._circles(points))
-        legs = self._detour_legs(rr, remaining) + self._route_legs(route.waypoints_xy, route.point_index, order)
+        legs = detour + self._route_legs(route.waypoints_xy, route.point_index, order)
         return RoutePlan(epoch, "nn", tuple(self._with_frame(legs, takeoff=False)))
 
-    async def _replan(self, epoch: int, rr: Any, remaining: list[int]) -> list[Leg] | None:
+    async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the
         new route begins at TP 11), run in the worker process."""
         points, order = self._from_next_tp(rr, remaining)
@@ -540,22 +547,31 @@ class DecisionTask:
         self.events.emit("replan", epoch=epoch, ms=round(result.ms, 1), length_m=round(result.length_m, 1),
                          order=[self.labels[order[i]] for i in result.order[:-1]])
         legs = self._route_legs(np.array(result.waypoints_xy), np.array(result.point_index), order)
-        return self._detour_legs(rr, remaining) + legs
+        return detour + legs
 
     async def _reflex(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float) -> None:
-        if self.cfg.avoidance.actuation == "rc_override":
-            s = row.surfaces
-            cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, s.throttle_pct)
-            self.latency.reflex.append(time.monotonic() - t_reading)
-            asyncio.get_running_loop().create_task(self._hold_override(cmd))
-            return
-        lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
-        self.latency.reflex.append(time.monotonic() - t_reading)
-        self._commanded_mode = PlaneMode.GUIDED
-        await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m))
+        """Table 1's manoeuvre; its latency counts to the moment the command's bytes left for the autopilot."""
+        t_call = time.monotonic()
+        override = self.cfg.avoidance.actuation == "rc_override"
+        try:
+            if override:
+                s = row.surfaces
+                started = asyncio.Event()
+                cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, s.throttle_pct)
+                asyncio.get_running_loop().create_task(self._hold_override(cmd, started))
+                await asyncio.wait_for(started.wait(), REFLEX_S)
+                return
+            lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
+            self._commanded_mode = PlaneMode.GUIDED
+            await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m))
+        finally:
+            sent = self.vehicle.sent_monotonic("RC_CHANNELS_OVERRIDE" if override else "COMMAND_INT")
+            if sent is not None and sent >= t_call:
+                self.latency.reflex.append(sent - t_reading)
 
-    async def _hold_override(self, cmd: SurfaceCommand) -> None:
+    async def _hold_override(self, cmd: SurfaceCommand, started: asyncio.Event) -> None:
         async with self.vehicle.surface_override(cmd, REFLEX_S):
+            started.set()
             await asyncio.sleep(REFLEX_S)
 
     async def _climb(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,

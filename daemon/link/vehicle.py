@@ -277,6 +277,12 @@ class Vehicle:
             raise LinkError("add_byte_tap(): connect first")
         self._wire.taps.append(tap)
 
+    def sent_monotonic(self, msg_name: str) -> float | None:
+        """When the last ``msg_name`` packet went out on the transport (monotonic s), if ever."""
+        if self._wire is None:
+            return None
+        return self._wire.sent_monotonic.get(getattr(mavlink, f"MAVLINK_MSG_ID_{msg_name}"))
+
     # ------------------------------------------------------------------ discovery
     async def _wait_first_heartbeat(self, timeout_s: float) -> Any:
         deadline = time.monotonic() + timeout_s
@@ -829,6 +835,7 @@ class Vehicle:
         handle = OverrideHandle(cmd, self.rcmap, time.monotonic() + duration_s)
         self._overrides.add(handle)
         log.info("override_start", pwm=handle.pwm, duration_s=duration_s)
+        self._send_override(handle)  # the first frame now, not when the sender task first runs
         sender = self._spawn(self._override_loop(handle, 1.0 / max(1.0, rate_hz)), "override")
         try:
             yield handle
@@ -841,10 +848,12 @@ class Vehicle:
     async def _override_loop(self, handle: OverrideHandle, period_s: float) -> None:
         try:
             next_t = time.monotonic()
-            while time.monotonic() < handle.deadline and not handle.released:
-                self._send_override(handle)
+            while True:
                 next_t += period_s
                 await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+                if time.monotonic() >= handle.deadline or handle.released:
+                    break
+                self._send_override(handle)
         finally:
             self._send_release(handle)
 

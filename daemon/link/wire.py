@@ -69,6 +69,7 @@ class Wire:
         self.counts: Counter[str] = Counter()
         self.last_heartbeat_monotonic: float | None = None
         self.last_rx_monotonic: float | None = None
+        self.sent_monotonic: dict[int, float] = {}  # message id -> when its last packet hit the transport
 
     # lifecycle ---------------------------------------------------------------------------
     def start(self, loop: asyncio.AbstractEventLoop, sdk: Any) -> None:
@@ -86,7 +87,21 @@ class Wire:
         """MAVSDK's outgoing bytes (called on a MAVSDK thread)."""
         if self._transport is not None:
             self._transport.send(data)
+            self._note_sent(data)
             self._tap(data, False)
+
+    def _note_sent(self, data: bytes) -> None:
+        """Stamp the message ids in outgoing bytes: "on the wire" is when the transport took them."""
+        now, i, n = time.monotonic(), 0, len(data)
+        while i + 6 <= n:
+            if data[i] == 0xFD and i + 10 <= n:  # MAVLink 2: id in bytes 7..9, 12 bytes framing (+13 signed)
+                self.sent_monotonic[data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16] = now
+                i += 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+            elif data[i] == 0xFE:  # MAVLink 1: id in byte 5, 8 bytes framing
+                self.sent_monotonic[data[i + 5]] = now
+                i += 8 + data[i + 1]
+            else:
+                return
 
     def _tap(self, data: bytes, incoming: bool) -> None:
         for tap in self.taps:
@@ -155,6 +170,7 @@ class Wire:
             data = msg.pack(mav)
             mav.seq = (mav.seq + 1) % 256
         self._transport.send(data)
+        self._note_sent(data)
         self._tap(data, False)
 
     @property

@@ -100,15 +100,15 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     stop_cancel = _stop_callable(cancel)
     should_stop = deadline_stop(None if deadline_s is None else deadline_s - (time.perf_counter() - t0), stop_cancel)
     xy, cost, problem, graph = _prepare(points, start, end, closed, obstacles)
-    rng = np.random.default_rng(seed)
     seed_length = initial_length = None
     generations = 0
-    if algorithm == "nn":
+    if algorithm == "nn":  # no generator: numpy.random's first use costs ~8 ms, and NN runs on the event loop
         order = nn_order(cost, problem.start, problem.end)
     elif algorithm == "random":
-        order = random_order(len(xy), problem.start, problem.end, rng)
+        order = random_order(len(xy), problem.start, problem.end, np.random.default_rng(seed))
     else:
-        result = run_sga(problem, sga_params, rng, should_stop, restart_on_stall=deadline_s is not None)
+        result = run_sga(problem, sga_params, np.random.default_rng(seed), should_stop,
+                         restart_on_stall=deadline_s is not None)
         order = problem.path(result.tour)
         seed_length = _open_cost(problem, result.seed_cost)
         initial_length = _open_cost(problem, result.initial_cost)

@@ -74,16 +74,20 @@ class SweepReader:
         self.readings = 0
         self.driver_status = DriverStatus()
         self._seq = 0
+        self._dirty_t: float | None = None  # a reading since the snapshot that changed no bit: rebuilt on demand
         self._changed: asyncio.Event | None = None
         self._bits_changed: asyncio.Event | None = None
         self._last_health_key: tuple[object, ...] = ()
         self._prev_unhealthy: tuple[str, ...] = ()
         self.log = get_logger("sensing.sweep")
         self._sweep = self._snapshot(None)
+        self._bits_sweep = self._sweep  # the newest snapshot in which a bit or the health changed
 
     # -- reading side ------------------------------------------------------------------
     @property
     def sweep(self) -> Sweep:
+        if self._dirty_t is not None:
+            self._sweep = self._snapshot(self._dirty_t)
         return self._sweep
 
     def sector_for(self, azimuth_deg: float, elevation_deg: float) -> str | None:
@@ -141,7 +145,15 @@ class SweepReader:
         was_valid = s.last_valid_t is not None and reading.t_monotonic - s.last_valid_t <= self.stale_s
         s.range_m = rng
         s.last_valid_t = reading.t_monotonic
-        self._publish(reading.t_monotonic, bits_changed or not was_valid)
+        if bits_changed or not was_valid or self.on_update is not None:
+            self._publish(reading.t_monotonic, True)
+        else:
+            # Most readings change nothing the decision acts on: at 500 Hz x 5 directions a
+            # snapshot each would be the reader's main cost, so it is built when someone reads it.
+            self._dirty_t = reading.t_monotonic
+            if self._changed is not None:
+                self._changed.set()
+                self._changed = None
         return True
 
     def tick(self) -> None:
@@ -176,21 +188,22 @@ class SweepReader:
                               errors=MappingProxyType(errors), dropped=st.dropped,
                               unhealthy_sectors=tuple(unhealthy))
         self._seq += 1
+        self._dirty_t = None
         self._last_health_key = self._health_key(now)
         return Sweep(self._seq, now, reading_t, MappingProxyType(states), health)
 
     def _publish(self, reading_t: float | None, bits_or_health_changed: bool) -> None:
-        old_bits = self._sweep.bits
-        old_healthy = self._sweep.healthy
+        before = self._bits_sweep
         self._sweep = sweep = self._snapshot(reading_t)
         if self._changed is not None:
             self._changed.set()
             self._changed = None
-        if bits_or_health_changed and self._bits_changed is not None and (
-                sweep.bits != old_bits or sweep.healthy != old_healthy
-                or sweep.health.unhealthy_sectors != self._prev_unhealthy):
-            self._bits_changed.set()
-            self._bits_changed = None
+        if bits_or_health_changed and (sweep.bits != before.bits or sweep.healthy != before.healthy
+                                       or sweep.health.unhealthy_sectors != self._prev_unhealthy):
+            self._bits_sweep = sweep
+            if self._bits_changed is not None:
+                self._bits_changed.set()
+                self._bits_changed = None
         self._prev_unhealthy = sweep.health.unhealthy_sectors
         if self.on_update is not None:
             self.on_update(sweep)
@@ -201,20 +214,20 @@ class SweepReader:
         ``bits_only``: wait until a blocked bit, a sector's health or the sensor's health changes
         (what the decision task acts on) instead of for any new reading.
         """
-        seq = self._sweep.seq if after_seq is None else after_seq
-        if not bits_only and self._sweep.seq > seq:
-            return self._sweep
+        seq = self.sweep.seq if after_seq is None else after_seq
         while True:
             if bits_only:
+                if self._bits_sweep.seq > seq:
+                    return self._bits_sweep  # the snapshot the change happened in: its reading_t is the cause
                 if self._bits_changed is None:
                     self._bits_changed = asyncio.Event()
                 await self._bits_changed.wait()
-                return self._sweep
+                continue
+            if self.sweep.seq > seq:
+                return self.sweep
             if self._changed is None:
                 self._changed = asyncio.Event()
             await self._changed.wait()
-            if self._sweep.seq > seq:
-                return self._sweep
 
     # -- running -----------------------------------------------------------------------
     async def run(self, driver: LidarDriver) -> None:

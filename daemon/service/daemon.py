@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ log = get_logger("daemon")
 
 DISTANCE_SENSOR_PERIOD_S = 0.1  # 10 Hz: ArduPilot drops a companion rangefinder after 500 ms silence
 HEALTH_PERIOD_S = 1.0
+GIL_SWITCH_S = 0.0005  # longest a thread waits for the GIL while another runs Python
 
 
 def distance_orientation(azimuth_deg: float, elevation_deg: float) -> int:
@@ -102,6 +104,9 @@ class Daemon:
     async def run(self, stop: asyncio.Event | None = None) -> None:
         stop = stop or asyncio.Event()
         cfg = self.cfg
+        # MAVSDK's and the transport's threads hand bytes over through Python: with the default 5 ms
+        # GIL switch interval, a burst of work on the loop could hold a reflex command that long.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
         self.status("starting planner worker")
         async with PlannerWorker(margin_s=cfg.planner.worker_margin_s) as worker:
             self.worker = worker

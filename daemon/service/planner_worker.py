@@ -23,6 +23,7 @@ from pathguard.logs import configure_logging, get_logger
 log = get_logger("planner_worker")
 
 STARTUP_TIMEOUT_S = 30.0  # spawn + numpy import on a slow board
+WORKER_NICE = 10  # niceness added to the worker: on a busy board the planner waits, the loop does not
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,8 @@ class PlanResult:
 def _worker_main(conn, newest_epoch) -> None:
     """Process entry point: answer jobs until the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the daemon owns Ctrl-C and stops us itself
+    with contextlib.suppress(OSError):
+        os.nice(WORKER_NICE)  # planning is background work: the event loop wins every contended core
     # A spawned process starts with structlog's defaults (stdout): keep stdout for the parent.
     configure_logging("warning")
     from pathguard.planning import plan_route  # imported here: the parent never pays for it

@@ -267,3 +267,28 @@ async def test_every_outgoing_message_carries_the_documented_ids(sim_rig: Rig) -
     assert {"RC_CHANNELS_OVERRIDE"} == by_source[(255, 195)]
     assert {"HEARTBEAT", "STATUSTEXT", "DISTANCE_SENSOR", "COMMAND_INT"} <= by_source[(1, 195)]
     assert {(1, 195, mavlink.MAV_TYPE_ONBOARD_CONTROLLER)} == set(heartbeats)
+
+
+async def test_sent_monotonic_stamps_when_a_command_and_an_override_left(sim_rig: Rig) -> None:
+    """The reflex latency ends when the command's bytes reached the transport: the stamp lies inside
+    the call, before its ack came back, and each message id has its own."""
+    v = sim_rig.vehicle
+    await v.wait_ready()
+    out: list[tuple[float, bytes]] = []
+    v.add_byte_tap(lambda data, incoming: None if incoming else out.append((time.monotonic(), data)))
+    assert v.sent_monotonic("COMMAND_INT") is None
+    lat, lon, _ = v.frame.to_geodetic([100.0, 100.0])
+    t0 = time.monotonic()
+    await v.reposition(lat, lon, 50.0)
+    t1 = time.monotonic()
+    stamp = v.sent_monotonic("COMMAND_INT")
+    parser = mavlink.MAVLink(None)
+    tapped = [t for t, chunk in out for m in parser.parse_buffer(chunk) or [] if m.get_type() == "COMMAND_INT"]
+    assert stamp is not None and t0 <= stamp <= t1
+    assert len(tapped) >= 1 and abs(tapped[-1] - stamp) < 0.005
+    async with v.surface_override(SurfaceCommand(rudder_deg=10.0), 0.2):
+        first = v.sent_monotonic("RC_CHANNELS_OVERRIDE")  # the first frame goes out on entry
+        assert first is not None and first >= t1
+        await asyncio.sleep(0.15)
+        assert v.sent_monotonic("RC_CHANNELS_OVERRIDE") > first
+    assert stamp == v.sent_monotonic("COMMAND_INT")

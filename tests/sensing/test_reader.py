@@ -198,6 +198,32 @@ async def test_changed_wakes_on_next_snapshot_and_bits_only_on_bit_change() -> N
     assert "00001" == got.bits
 
 
+async def test_bits_only_returns_the_snapshot_of_the_change_not_a_later_one() -> None:
+    """The decision's latency starts at the reading that flipped the bit: readings after it do not
+    move reading_t, and a change made before the call (after_seq older) is not missed."""
+    reader, clock = make()
+    seq = reader.sweep.seq
+    feed(reader, clock, "head", [5.0, 5.0, 5.0])
+    flip_t = clock.t
+    feed(reader, clock, "head", [5.0] * 20)
+    got = await asyncio.wait_for(reader.changed(seq, bits_only=True), 1.0)
+    assert ("00001", flip_t) == (got.bits, got.reading_t)
+    assert clock.t == reader.sweep.reading_t  # the current snapshot has the newest reading
+    assert 5.0 == reader.sweep["head"].range_m
+
+
+def test_snapshots_are_built_only_when_a_bit_changes_or_someone_reads() -> None:
+    """Readings that change no bit leave the snapshot unbuilt until it is read."""
+    reader, clock = make()
+    feed(reader, clock, "head", [30.0])
+    built = reader.sweep.seq
+    feed(reader, clock, "head", [31.0, 32.0, 33.0])
+    assert built + 1 == reader.sweep.seq
+    assert 33.0 == reader.sweep["head"].range_m
+    feed(reader, clock, "head", [4.0, 4.0, 4.0])  # the third blocks head: built at once
+    assert "00001" == reader._sweep.bits
+
+
 async def test_run_survives_a_failing_driver_stream() -> None:
     """An exception from the driver's stream is counted and the stream is restarted."""
     now = asyncio.get_running_loop().time()

@@ -6,6 +6,8 @@ import asyncio
 import math
 import statistics
 
+import numpy as np
+
 from pathguard.configuration import LidarConfig
 from pathguard.drivers.base import LidarDriver
 from pathguard.drivers.sim_lidar import Pose, SimLidar, static_world_driver
@@ -65,6 +67,19 @@ async def test_readings_at_rate_in_clock_time_with_noise_and_out_of_range():
     assert 25.0 == round(statistics.mean(head), 1)
     assert 0.05 == round(statistics.stdev(head), 2)
     assert all(r.range_m is None for r in got if r.elevation_deg != 0.0 or r.azimuth_deg != 0.0)
+
+
+def test_a_batch_is_stamped_when_handed_over_and_pointed_as_scheduled():
+    """Like a hardware driver stamping receipt, a batch's readings carry the hand-over time (they are
+    ranged from the pose of that moment) while each points where the schedule had the beam."""
+    clock = Clock()
+    lidar = SimLidar(TOWER, lambda: POSE, CFG, clock=clock, noise_m=0.0)
+    clock.t = 0.05  # 25 readings due since t = 0
+    batch = lidar._batch()
+    assert 26 == len(batch)
+    assert {0.05} == {r.t_monotonic for r in batch}
+    expected = [lidar.schedule.at(float(t)) for t in (1.0 / CFG.rate_hz) * np.arange(26)]
+    assert [(d.azimuth_deg, d.elevation_deg) for d in expected] == [(r.azimuth_deg, r.elevation_deg) for r in batch]
 
 
 def test_pose_moves_the_range():
