@@ -80,7 +80,8 @@ async def _one(name: str, speedup: float, seed: int, in_process: bool = False) -
         lag_task.cancel()
     # Replan windows in monotonic time: from each request to its answer.
     starts = [t0 + e["t_s"] for e in events if e["kind"] == "replan_requested"]
-    ends = [t0 + e["t_s"] for e in events if e["kind"] in ("replan", "replan_discarded", "worker_failed")]
+    ends = [t0 + e["t_s"] for e in events
+            if e["kind"] in ("replan", "replan_discarded", "replan_cancelled", "worker_failed")]
     windows = [(a, min([b for b in ends if b >= a], default=a + 1.0)) for a in starts]
     return {"scenario": name, "completed": completed and summary["completed"], "collisions": summary["collisions"],
             "reroutes": summary["reroutes"], "replans": summary["replans"],

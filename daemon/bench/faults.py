@@ -45,7 +45,8 @@ def _auto_only_on_verified(events: Events) -> bool:
     return True
 
 
-def _newest_epoch_flies(events: Events) -> bool:
+def newest_epoch_flies(events: Events) -> bool:
+    """Every plan made active (NN or SGA) belongs to the newest epoch of its time: no stale plan flew."""
     newest = 0
     for e in events:
         if e["kind"] in ("obstacle", "decision"):
@@ -101,9 +102,13 @@ CASES = (
     Case("autopilot_reboot", "autopilot_reboot", lambda ev, t: _first(ev, "resume", t),
          lambda ev, s: s["link"]["reboots"] == 1 and not _first(ev, "stand_down")),
     Case("mode_override (FBWA)", "mode_override", lambda ev, t: _first(ev, "resume", t),
-         lambda ev, s: _newest_epoch_flies(ev) and bool(_first(ev, "stand_down")), pilot_auto_after_s=2.0),
+         lambda ev, s: newest_epoch_flies(ev) and bool(_first(ev, "stand_down")), pilot_auto_after_s=2.0),
     Case("two obstacles (epochs)", "../two_obstacles", lambda ev, t: None,
-         lambda ev, s: _newest_epoch_flies(ev) and s["replans"] >= 1),
+         lambda ev, s: newest_epoch_flies(ev) and s["replans"] >= 1),
+    Case("new obstacle during a replan", "replan_overtaken",
+         lambda ev, t: _first(ev, "sga_active", (_first(ev, "replan_cancelled", t) or {"sim_t_s": t})["sim_t_s"]),
+         lambda ev, s: newest_epoch_flies(ev) and bool(_first(ev, "replan_cancelled"))
+         and s["worker_restarts"] == 0),
 )
 
 

@@ -125,6 +125,7 @@ class DecisionTask:
         self._last_mode: int | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
+        self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self.failsafes = 0
         self.uploads: dict[str, int] = {}  # upload outcomes, counted
         self.upload_retries = 0
@@ -533,11 +534,15 @@ class DecisionTask:
         job = PlanJob(epoch=epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
                       closed=False, obstacles=self._circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="sga", seed=self.cfg.planner.seed, params=sga_params_from_config(self.cfg.planner),
-                      hang_s=self.worker_hang_s)
-        self.worker_hang_s = 0.0
+                      hang_s=self.worker_hang_s, slow_s=self.worker_slow_s)
+        self.worker_hang_s = self.worker_slow_s = 0.0
         self.events.emit("replan_requested", epoch=epoch, points=len(points))
         try:
             result = await self.worker.plan(job)
+        except asyncio.CancelledError:
+            # Superseded: a newer situation's flow replans; the worker stops this job at its next check.
+            self.events.emit("replan_cancelled", epoch=epoch, current=self.epoch)
+            raise
         except WorkerUnavailable as exc:
             self.events.emit("worker_failed", epoch=epoch, error=str(exc), restarts=self.worker.restarts)
             return None

@@ -41,6 +41,7 @@ class PlanJob:
     seed: int | None = None
     params: Any = None  # an SgaParams or a preset name; None: the default preset
     hang_s: float = 0.0  # fault injection: the worker sleeps this long before planning
+    slow_s: float = 0.0  # fault injection: the answer comes no sooner than this after the job began, unless superseded
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,8 @@ def _worker_main(conn, newest_epoch) -> None:
         except Exception as exc:  # the worker reports, the daemon decides
             result = PlanResult(job.epoch, False, error=f"{type(exc).__name__}: {exc}",
                                 ms=(time.perf_counter() - t0) * 1000.0)
+        while time.perf_counter() - t0 < job.slow_s and newest_epoch.value == job.epoch:
+            time.sleep(0.005)  # a slow board: still answering, and still stopping when superseded
         try:
             conn.send(result)
         except (BrokenPipeError, OSError):
@@ -138,7 +141,7 @@ class PlannerWorker:
             try:
                 self._conn.send(job)
                 while True:
-                    result = await self._recv(job.deadline_s + self.margin_s)
+                    result = await self._recv(job.deadline_s + job.slow_s + self.margin_s)
                     if isinstance(result, PlanResult) and result.epoch == job.epoch:
                         return result
             except (TimeoutError, EOFError, OSError, BrokenPipeError) as exc:

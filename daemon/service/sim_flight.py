@@ -358,6 +358,8 @@ class SimFlight:
                 d.worker.kill()
             case "worker_hang":
                 d.decision.worker_hang_s = duration
+            case "worker_slow":
+                d.decision.worker_slow_s = duration
             case "upload_reject":
                 sim.reject_mission_item(spec.seq if spec.seq is not None else 1, UPLOAD_RESULTS[spec.result],
                                         spec.count)

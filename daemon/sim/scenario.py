@@ -25,11 +25,12 @@ from pathguard.sim.world import Box, Cylinder, Obstacle, Sphere, World
 SCENARIO_DIR = Path(__file__).resolve().parent.parent.parent / "config" / "scenarios"
 
 FaultKind = Literal["link_drop", "lidar_stale", "lidar_disconnect", "lidar_garbage", "lidar_spike", "worker_kill",
-                    "worker_hang", "upload_reject", "autopilot_reboot", "mode_override"]
+                    "worker_hang", "worker_slow", "upload_reject", "autopilot_reboot", "mode_override"]
 Trigger = Literal["takeoff", "first_detection", "first_reroute", "first_replan", "first_upload", "mission_start"]
 PlaneMode = Literal["MANUAL", "CIRCLE", "STABILIZE", "FBWA", "FBWB", "CRUISE", "AUTO", "RTL", "LOITER", "GUIDED"]
 MODE_NUMBERS = {m.name: m.value for m in _PlaneMode}
-NEEDS_DURATION = {"link_drop", "lidar_stale", "lidar_disconnect", "lidar_garbage", "worker_hang"}
+NEEDS_DURATION = {"link_drop", "lidar_stale", "lidar_disconnect", "lidar_garbage", "worker_hang",
+                  "worker_slow"}
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from pathguard.bench.faults import newest_epoch_flies
 from pathguard.configuration import load_config
 from pathguard.link.missions import compare_missions
 from pathguard.testing import SimHarness
@@ -227,13 +228,26 @@ async def test_a_stale_plan_never_flies(tmp_path):
     """Two obstacles in quick succession: every plan made active belongs to the newest epoch of its time."""
     summary, h = await fly(FAULTS.parent / "two_obstacles.toml", tmp_path)
     flown_ok(summary)
-    newest = 0
-    checked = 0
-    for e in h.events:
-        if e["kind"] in ("obstacle", "decision"):
-            newest = max(newest, e["epoch"])
-        if e["kind"] in ("nn_active", "sga_active"):
-            assert newest == e["epoch"], e
-            checked += 1
-    assert checked >= 3
+    assert newest_epoch_flies(h.events)
+    assert len(h.of_kind("nn_active") + h.of_kind("sga_active")) >= 3
     assert 2 <= len({e["id"] for e in h.of_kind("obstacle")})
+
+
+async def test_a_new_obstacle_while_a_replan_runs_cancels_it_and_the_newest_replan_flies(tmp_path):
+    """The first replan is held slow (4 s wall, still answering), so tower 2 is met while it runs: the
+    new epoch cancels that replan, its route never flies, the worker is not restarted, and the
+    replan for the newer situation becomes the mission."""
+    summary, h = await fly("replan_overtaken", tmp_path)
+    flown_ok(summary)
+    k = kinds(h)
+    first = h.of_kind("replan_requested")[0]
+    stale = first["epoch"]
+    cancelled = [e for e in h.of_kind("replan_cancelled") if e["epoch"] == stale]
+    assert 1 == len(cancelled) and cancelled[0]["current"] > stale
+    between = h.events[k.index("replan_requested"):h.events.index(cancelled[0])]
+    assert [e for e in between if e["kind"] == "obstacle" and e["epoch"] > stale], "a new obstacle came meanwhile"
+    assert stale not in [e["epoch"] for e in h.of_kind("replan") + h.of_kind("sga_active")]
+    newer = [e for e in h.of_kind("sga_active") if e["epoch"] > stale]
+    assert newer, "the replan of the newer situation flew"
+    assert 0 == summary["worker_restarts"] and not h.of_kind("worker_failed")
+    assert newest_epoch_flies(h.events)

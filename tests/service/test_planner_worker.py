@@ -71,3 +71,35 @@ async def test_worker_reports_planner_errors():
     assert (False, 3) == (result.ok, result.epoch)
     assert "finite" in result.error
     assert 0 == worker.restarts
+
+
+async def test_worker_runs_niced_below_the_daemon():
+    """Planning is background work: the worker's niceness is the daemon's plus WORKER_NICE."""
+    import os
+
+    from pathguard.service.planner_worker import WORKER_NICE
+
+    async with PlannerWorker(margin_s=2.0) as worker:
+        assert min(19, os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICE) == os.getpriority(
+            os.PRIO_PROCESS, worker.pid)
+
+
+async def test_a_slow_answer_is_waited_for_and_a_cancelled_one_comes_at_once():
+    """slow_s holds the answer (no restart: the worker still answers past deadline + margin); a
+    caller that moves on cancels it, and the next job is answered without waiting for the first."""
+    import time
+
+    async with PlannerWorker(margin_s=0.2) as worker:
+        t0 = time.monotonic()
+        result = await worker.plan(job(1, n=10, deadline_s=0.1, slow_s=1.0))
+        assert result.ok and time.monotonic() - t0 >= 1.0
+        assert 0 == worker.restarts
+        slow = asyncio.create_task(worker.plan(job(2, n=10, deadline_s=0.1, slow_s=30.0)))
+        await asyncio.sleep(0.3)
+        slow.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await slow
+        t1 = time.monotonic()
+        result = await worker.plan(job(3, n=10, deadline_s=0.1))
+    assert result.ok and 3 == result.epoch and time.monotonic() - t1 < 2.0
+    assert 0 == worker.restarts
