@@ -32,6 +32,9 @@ class AutopilotConfig:
         "how long to wait for the autopilot's first heartbeat", min=0.1))
     ready_timeout_s: float = field(default=60.0, metadata=meta(
         "how long to wait for a valid position and home (ArduPlane needs ~20 s after boot)", min=0.1))
+    arm_timeout_s: float = field(default=60.0, metadata=meta(
+        "how long to keep asking to arm while the autopilot's pre-arm checks refuse (each PreArm reason "
+        "is logged)", min=0.0))
     heartbeat_timeout_s: float = field(default=3.0, metadata=meta(
         "no HEARTBEAT for this long means the link is lost", min=0.1))
     require_arduplane: bool = field(default=True, metadata=meta(

@@ -66,6 +66,7 @@ class Case:
     handled: Callable[[Events, dict], bool]
     failsafe: str | None = None  # avoidance.lidar_failsafe override
     pilot_auto_after_s: float | None = None  # wall seconds after stand_down the pilot re-selects AUTO
+    takes_effect: str | None = None  # the event at which an armed fault bites (recovery counts from it)
 
 
 def _verified_upload(ev: Events, t: float) -> dict | None:
@@ -88,12 +89,10 @@ CASES = (
     Case("lidar_garbage (40 %)", "lidar_garbage", lambda ev, t: None,
          lambda ev, s: s["reroutes"] == 0 and s["lidar"]["errors"].get("checksum", 0) > 0),
     Case("lidar_spike", "lidar_spike", lambda ev, t: None, lambda ev, s: s["reroutes"] == 0),
-    Case("worker_kill", "worker_kill",
-         lambda ev, t: _first(ev, "sga_active", (_first(ev, "worker_failed", t) or {"sim_t_s": t})["sim_t_s"]),
-         lambda ev, s: s["worker_restarts"] >= 1 and bool(_first(ev, "worker_failed"))),
-    Case("worker_hang", "worker_hang",
-         lambda ev, t: _first(ev, "sga_active", (_first(ev, "worker_failed", t) or {"sim_t_s": t})["sim_t_s"]),
-         lambda ev, s: s["worker_restarts"] >= 1 and bool(_first(ev, "worker_failed"))),
+    Case("worker_kill", "worker_kill", lambda ev, t: _first(ev, "sga_active", t),
+         lambda ev, s: s["worker_restarts"] >= 1 and bool(_first(ev, "worker_failed")), takes_effect="worker_failed"),
+    Case("worker_hang", "worker_hang", lambda ev, t: _first(ev, "sga_active", t),
+         lambda ev, s: s["worker_restarts"] >= 1 and bool(_first(ev, "worker_failed")), takes_effect="worker_failed"),
     Case("upload_reject (NACK)", "upload_reject", _verified_upload,
          lambda ev, s: _auto_only_on_verified(ev) and bool(_first(ev, "upload", pred=lambda e: not e["verified"]))),
     Case("upload_reject (every retry)", "upload_reject_all", _verified_upload,
@@ -105,10 +104,9 @@ CASES = (
          lambda ev, s: newest_epoch_flies(ev) and bool(_first(ev, "stand_down")), pilot_auto_after_s=2.0),
     Case("two obstacles (epochs)", "../two_obstacles", lambda ev, t: None,
          lambda ev, s: newest_epoch_flies(ev) and s["replans"] >= 1),
-    Case("new obstacle during a replan", "replan_overtaken",
-         lambda ev, t: _first(ev, "sga_active", (_first(ev, "replan_cancelled", t) or {"sim_t_s": t})["sim_t_s"]),
+    Case("new obstacle during a replan", "replan_overtaken", lambda ev, t: _first(ev, "sga_active", t),
          lambda ev, s: newest_epoch_flies(ev) and bool(_first(ev, "replan_cancelled"))
-         and s["worker_restarts"] == 0),
+         and s["worker_restarts"] == 0, takes_effect="replan_cancelled"),
 )
 
 
@@ -129,6 +127,9 @@ async def _fly(case: Case, base: Config, speedup: float) -> dict[str, Any]:
         events = list(h.events)
     faults = [e for e in events if e["kind"] == "fault_injected"]
     t_fault = faults[0]["sim_t_s"] if faults else 0.0
+    if case.takes_effect is not None:
+        bite = _first(events, case.takes_effect, t_fault)
+        t_fault = bite["sim_t_s"] if bite else t_fault
     recovery = case.recovered(events, t_fault)
     return {
         "fault": case.name, "scenario": case.scenario.lstrip("./"),

@@ -41,6 +41,8 @@ log = get_logger("pathguard.link")
 
 MONITOR_PERIOD_S = 0.1  # state snapshots go out at least this often
 MODE_CONFIRM_TIMEOUT_S = 3.0
+ARM_RETRY_S = 2.0  # between arming attempts while pre-arm checks refuse
+_ARM_REFUSALS = {"MAV_RESULT_FAILED", "MAV_RESULT_TEMPORARILY_REJECTED", "MAV_RESULT_DENIED"}
 COMMAND_TIMEOUT_S = 3.0
 OVERRIDE_RATE_HZ = 20.0
 OVERRIDE_MAX_S = 5.0  # an accepted override also refreshes ArduPilot's GCS-seen clock: keep it short
@@ -124,6 +126,7 @@ class Vehicle:
         self.last_verified_mission: tuple[MissionItem, ...] | None = None
         self.mission_on_vehicle_verified = False
         self.statustexts: list[tuple[int, str]] = []
+        self._statustext_count = 0
         self.rtt_s = 0.05
         self._state = VehicleState()
         self._changed = asyncio.Event()
@@ -427,6 +430,7 @@ class Vehicle:
     def _on_statustext(self, msg: Any) -> None:
         if self._from_autopilot(msg):
             self.statustexts.append((msg.severity, msg.text))
+            self._statustext_count += 1
             del self.statustexts[:-100]
             log.info("autopilot_statustext", severity=msg.severity, text=msg.text)
 
@@ -720,11 +724,24 @@ class Vehicle:
             raise ModeChangeError(f"{origin}: HEARTBEAT still shows {self._state.mode} after {timeout_s:g} s") from None
         log.info("mode_confirmed", mode=mode_name(custom_mode), origin=origin)
 
-    async def arm(self, timeout_s: float = MODE_CONFIRM_TIMEOUT_S) -> None:
-        """Arm, confirmed by HEARTBEAT."""
+    async def arm(self, timeout_s: float = MODE_CONFIRM_TIMEOUT_S, *, prearm_wait_s: float = 0.0) -> None:
+        """Arm, confirmed by HEARTBEAT. While the autopilot refuses (ArduPlane's pre-arm checks can
+        fail for a while after Home is valid: EKF, gyros, GPS), ask again every ARM_RETRY_S for up to
+        ``prearm_wait_s``; the error names the autopilot's last PreArm reason."""
         if self._state.armed:
             return
-        await self._command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        deadline = time.monotonic() + prearm_wait_s
+        n_since = self._statustext_count
+        while True:
+            try:
+                await self._command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                break
+            except CommandError as exc:
+                reason = self._prearm_reason(n_since)
+                if exc.result not in _ARM_REFUSALS or time.monotonic() + ARM_RETRY_S > deadline:
+                    raise CommandError("arm()", f"{exc.result}: {reason or 'no PreArm reason given'}") from None
+                log.warning("arm_refused", result=exc.result, reason=reason, retry_s=ARM_RETRY_S)
+                await asyncio.sleep(ARM_RETRY_S)
         try:
             await self.wait_for(lambda s: s.armed, timeout_s, "armed")
         except TimeoutError:
@@ -760,6 +777,12 @@ class Vehicle:
             raise LinkError("change_altitude(): no valid position to hold")
         await self.reposition(s.lat_deg, s.lon_deg, alt_rel_m)
 
+    def _prearm_reason(self, since: int) -> str | None:
+        """The newest "PreArm"/"Arm" STATUSTEXT among those received since the ``since``-th."""
+        new = self._statustext_count - since
+        texts = [t for _, t in self.statustexts[-new:]] if new > 0 else []
+        return next((t for t in reversed(texts) if t.startswith(("PreArm", "Arm"))), None)
+
     async def set_current_item(self, seq: int) -> None:
         """MISSION_SET_CURRENT through mission_raw (after a reconnect MAVSDK needs a download first)."""
         if self._mission is None or self._loop is None:
@@ -785,7 +808,7 @@ class Vehicle:
         """Fly the verified mission from the ground: current item, arm, then AUTO (ArduPlane's order)."""
         self._require_verified("start_mission()")
         await self.set_current_item(first_item)
-        await self.arm()
+        await self.arm(prearm_wait_s=self.cfg.arm_timeout_s)
         await self.set_mode(PlaneMode.AUTO)
 
     async def resume_auto(self, seq: int) -> None:

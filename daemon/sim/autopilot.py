@@ -135,7 +135,7 @@ class SimAutopilot:
 
     def __init__(self, mavlink: str = "udpout:127.0.0.1:14550", *, scenario: Any = None, speedup: float = 1.0,
                  sysid: int = 1, warmup_s: float = 2.0, seed: int = 0,
-                 home: tuple[float, float, float] | None = None) -> None:
+                 home: tuple[float, float, float] | None = None, prearm_s: float = 0.0) -> None:
         if speedup <= 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         if isinstance(scenario, str | Path):
@@ -146,6 +146,7 @@ class SimAutopilot:
         self.speedup = float(speedup)
         self.sysid = sysid
         self.warmup_s = warmup_s
+        self.prearm_s = prearm_s  # wall s after warm-up that arming is still refused (real SITL: ~15-20 s)
         self.seed = seed
         if home is None:
             home = scenario.home.as_tuple() if scenario is not None else DEFAULT_HOME
@@ -662,7 +663,10 @@ class SimAutopilot:
                       mavlink.MAV_RESULT_UNSUPPORTED)
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             force = int(p[1]) == 21196
-            if p[0] == 1:
+            if p[0] == 1 and not force and self._ready and time.monotonic() - self._boot_wall < (
+                    self.warmup_s + self.prearm_s):
+                ok, why = False, "PreArm: Accels inconsistent"  # seen on ArduPlane SITL after Home is set
+            elif p[0] == 1:
                 ok, why = v.arm(self._ready or force)
             else:
                 ok, why = v.disarm(force)

@@ -9,8 +9,11 @@ test await what happens::
         reroute = await h.wait_for("reroute", timeout=30)
         assert await h.finished()
         assert h.summary()["completed"]
+
+``NotifyListener`` is systemd's end of ``$NOTIFY_SOCKET`` for tests of ``pathguard run``.
 """
 
 from pathguard.testing.harness import SimHarness
+from pathguard.testing.notify import NotifyListener
 
-__all__ = ["SimHarness"]
+__all__ = ["NotifyListener", "SimHarness"]

@@ -292,3 +292,26 @@ async def test_sent_monotonic_stamps_when_a_command_and_an_override_left(sim_rig
         await asyncio.sleep(0.15)
         assert v.sent_monotonic("RC_CHANNELS_OVERRIDE") > first
     assert stamp == v.sent_monotonic("COMMAND_INT")
+
+
+async def test_arming_is_retried_while_prearm_checks_refuse_and_the_reason_is_named():
+    """ArduPlane can refuse to arm for a while after Home is valid: arm() asks again until it
+    arms within prearm_wait_s, and without the wait the error carries the PreArm reason."""
+    from pathguard.link.errors import CommandError
+    from pathguard.link.vehicle import ARM_RETRY_S
+
+    port = free_udp_port()
+    sim = await start_sim(port, prearm_s=2.5, speedup=1.0)
+    v = Vehicle(autopilot_cfg(f"udpin://127.0.0.1:{port}"), MissionConfig())
+    try:
+        await v.connect()
+        await v.wait_ready()
+        with pytest.raises(CommandError, match="MAV_RESULT_FAILED: PreArm: Accels inconsistent"):
+            await v.arm(prearm_wait_s=0.0)
+        t0 = time.monotonic()
+        await v.arm(prearm_wait_s=10.0)
+        assert v.state.armed
+        assert time.monotonic() - t0 >= ARM_RETRY_S - 0.1  # refused at least once more, then armed
+    finally:
+        await v.close()
+        await stop_sim(sim)

@@ -6,87 +6,27 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
-import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from pathguard.service.sim_flight import free_udp_port
 from pathguard.sim.autopilot import SimAutopilot
+from pathguard.testing import NotifyListener
 
 REPO = Path(__file__).resolve().parents[2]
 PATHGUARD = Path(sys.executable).parent / "pathguard"
 MISSION = REPO / "config" / "missions" / "figure6.plan"
 
 
-@dataclass
-class NotifySocket:
-    """What systemd's end of ``$NOTIFY_SOCKET`` receives: (monotonic time, datagram) pairs."""
-
-    path: Path
-    received: list[tuple[float, str]] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        self._sock.bind(str(self.path))
-        self._sock.settimeout(0.05)
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._pump, name="notify-socket", daemon=True)
-        self._thread.start()
-
-    def _pump(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self._sock.recv(65536)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            with self._lock:
-                self.received.append((time.monotonic(), data.decode()))
-
-    def messages(self) -> list[tuple[float, str]]:
-        with self._lock:
-            return list(self.received)
-
-    def times_of(self, line: str) -> list[float]:
-        """When each datagram holding the exact line ``line`` (e.g. ``WATCHDOG=1``) arrived."""
-        return [t for t, m in self.messages() if line in m.split("\n")]
-
-    def wait_for(self, line: str, timeout_s: float, after: float = 0.0) -> tuple[float, str]:
-        """The first datagram after ``after`` holding the line ``line`` (an exact ``KEY=value`` or a prefix)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for t, m in self.messages():
-                if t > after and any(part == line or part.startswith(line) for part in m.split("\n")):
-                    return t, m
-            time.sleep(0.02)
-        raise AssertionError(f"no {line!r} within {timeout_s} s; got {[m for _, m in self.messages()][-10:]}")
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1.0)
-        self._sock.close()
-
-
 @contextlib.contextmanager
-def notify_socket() -> Iterator[NotifySocket]:
-    # AF_UNIX paths are limited to 107 bytes: pytest's tmp_path can be longer.
-    folder = Path(tempfile.mkdtemp(prefix="pg-notify-"))
-    sock = NotifySocket(folder / "notify.sock")
-    try:
+def notify_socket() -> Iterator[NotifyListener]:
+    with NotifyListener() as sock:
         yield sock
-    finally:
-        sock.close()
-        shutil.rmtree(folder, ignore_errors=True)
 
 
 def write_config(folder: Path, extra: str = "", *, mission: Path = MISSION, ready_when: str = "lidar",
@@ -133,13 +73,13 @@ class RunProcess:
             self.proc.wait(5)
 
 
-def start_run(folder: Path, config: Path, url: str, notify: NotifySocket | None, *, watchdog_usec: int | None = None,
+def start_run(folder: Path, config: Path, url: str, notify: NotifyListener | None, *, watchdog_usec: int | None = None,
               stall_s: float | None = None, extra_args: tuple[str, ...] = (),
               state_directory: Path | None = None) -> RunProcess:
     env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID",
                                                                "STATE_DIRECTORY")}
     if notify is not None:
-        env["NOTIFY_SOCKET"] = str(notify.path)
+        env["NOTIFY_SOCKET"] = notify.env_value
     if watchdog_usec is not None:
         env["WATCHDOG_USEC"] = str(watchdog_usec)
     if stall_s is not None:

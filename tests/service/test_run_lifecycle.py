@@ -17,8 +17,9 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from pathguard.testing import NotifyListener
+
 from .run_kit import (
-    NotifySocket,
     RunProcess,
     link_url,
     new_port,
@@ -40,7 +41,7 @@ STALL_S = 2.5
 class Lifetime:
     folder: Path
     url: str
-    notify: NotifySocket
+    notify: NotifyListener
     run: RunProcess
     t_waiting: float = 0.0
     ready_before_link: bool = True
@@ -98,7 +99,7 @@ def life(tmp_path_factory) -> Lifetime:
                 life.t_term = time.monotonic()
                 life.exit_code, life.stop_s = stop_gracefully(run, signal.SIGTERM)
                 time.sleep(0.2)
-            life.messages = notify.messages()
+            life.messages = notify.stamped()
             records = record_folders(folder)
             life.record = records[-1] if records else None
         finally:

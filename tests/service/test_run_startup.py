@@ -47,7 +47,7 @@ def test_a_bad_config_tells_systemd_why_in_a_status_line(tmp_path: Path) -> None
         run = start_run(tmp_path, config, link_url(new_port()), notify)
         assert 2 == run.wait(30)
         time.sleep(0.1)
-        messages = [m for _, m in notify.messages()]
+        messages = notify.messages()
     assert [] == [m for m in messages if m.startswith("READY=1")]
     assert messages[-1].startswith("STATUS=configuration error: ") and "autopilot.system_id" in messages[-1]
 
@@ -95,7 +95,7 @@ def test_sigterm_while_waiting_for_the_autopilot_exits_0_quickly(tmp_path: Path)
         finally:
             run.kill()
         time.sleep(0.1)
-        messages = [m for _, m in notify.messages()]
+        messages = notify.messages()
     assert (0, True) == (code, took < 5.0)
     assert any(m.startswith("STOPPING=1") for m in messages)
     assert [] == [m for m in messages if m.startswith("READY=1")]
@@ -131,7 +131,7 @@ def test_no_sensor_with_ready_when_lidar_fails_after_lidar_timeout(tmp_path: Pat
         finally:
             run.kill()
         time.sleep(0.1)
-        messages = [m for _, m in notify.messages()]
+        messages = notify.messages()
     assert 1 == code
     assert [] == [m for m in messages if m.startswith("READY=1")]
     assert messages[-1].startswith("STATUS=failed: no LIDAR readings from the tfmini driver within 1 s")

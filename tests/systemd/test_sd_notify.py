@@ -12,11 +12,10 @@ import pytest
 from structlog.testing import capture_logs
 
 from pathguard.service.sd_notify import Notifier, socket_address, watchdog_task, watchdog_timeout_s
+from pathguard.testing import NotifyListener
 
-from .conftest import NotifySocket
 
-
-def test_messages_are_exact(notify_socket: NotifySocket) -> None:
+def test_messages_are_exact(notify_socket: NotifyListener) -> None:
     """Each call sends exactly one datagram with the documented KEY=value lines."""
     n = Notifier.from_env({"NOTIFY_SOCKET": notify_socket.env_value})
     sent = [n.ready(), n.status("waiting for autopilot on serial:///dev/ttyAMA0"), n.watchdog(),
@@ -28,27 +27,27 @@ def test_messages_are_exact(notify_socket: NotifySocket) -> None:
             "WATCHDOG=1",
             "READY=1\nSTATUS=flying mission, 7/12 TPs, lidar 498 Hz",
             "STOPPING=1",
-            "EXTEND_TIMEOUT_USEC=2500000"] == notify_socket.wait_for(6)
+            "EXTEND_TIMEOUT_USEC=2500000"] == notify_socket.wait_count(6)
 
 
-def test_reloading_carries_the_monotonic_clock(notify_socket: NotifySocket) -> None:
+def test_reloading_carries_the_monotonic_clock(notify_socket: NotifyListener) -> None:
     """RELOADING=1 comes with MONOTONIC_USEC taken from CLOCK_MONOTONIC at the call."""
     n = Notifier.from_env({"NOTIFY_SOCKET": notify_socket.env_value})
     before = time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000
     n.reloading()
     after = time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000
-    (message,) = notify_socket.wait_for(1)
+    (message,) = notify_socket.wait_count(1)
     first, second = message.split("\n")
     key, usec = second.split("=")
     assert ("RELOADING=1", "MONOTONIC_USEC") == (first, key)
     assert before <= int(usec) <= after
 
 
-def test_status_text_stays_on_one_line(path_socket: NotifySocket) -> None:
+def test_status_text_stays_on_one_line(path_socket: NotifyListener) -> None:
     """A newline in a status text cannot inject a second assignment into the datagram."""
     n = Notifier.from_env({"NOTIFY_SOCKET": path_socket.env_value})
     n.status("lidar lost\nREADY=1")
-    assert ["STATUS=lidar lost READY=1"] == path_socket.wait_for(1)
+    assert ["STATUS=lidar lost READY=1"] == path_socket.wait_count(1)
 
 
 def test_without_notify_socket_every_call_is_a_no_op() -> None:
@@ -106,18 +105,18 @@ def test_unset_removes_the_variables_from_the_environment(monkeypatch: pytest.Mo
 INTERVAL = 0.05
 
 
-async def test_watchdog_pings_while_healthy(notify_socket: NotifySocket) -> None:
+async def test_watchdog_pings_while_healthy(notify_socket: NotifyListener) -> None:
     """A healthy loop sends WATCHDOG=1 once per interval and nothing else."""
     n = Notifier.from_env({"NOTIFY_SOCKET": notify_socket.env_value})
     task = asyncio.create_task(watchdog_task(n, lambda: True, INTERVAL))
     await asyncio.sleep(0.5)
     task.cancel()
-    messages = notify_socket.wait_for(1)
+    messages = notify_socket.wait_count(1)
     assert {"WATCHDOG=1"} == set(messages)
     assert 4 <= len(messages) <= 11  # 10 due; generous for a shared machine
 
 
-async def test_watchdog_stops_while_unhealthy(path_socket: NotifySocket) -> None:
+async def test_watchdog_stops_while_unhealthy(path_socket: NotifyListener) -> None:
     """No ping is sent while healthy() is false, and pinging resumes when it is true again."""
     n = Notifier.from_env({"NOTIFY_SOCKET": path_socket.env_value})
     state = {"ok": True}
@@ -138,7 +137,7 @@ async def test_watchdog_stops_while_unhealthy(path_socket: NotifySocket) -> None
     assert [("watchdog_skipped", "unhealthy")] == [(e["event"], e.get("reason")) for e in logs]
 
 
-async def test_watchdog_skips_the_ping_after_a_stalled_loop(path_socket: NotifySocket) -> None:
+async def test_watchdog_skips_the_ping_after_a_stalled_loop(path_socket: NotifyListener) -> None:
     """A loop blocked for longer than the interval gets no catch-up ping when it wakes."""
     n = Notifier.from_env({"NOTIFY_SOCKET": path_socket.env_value})
     task = asyncio.create_task(watchdog_task(n, lambda: True, INTERVAL))
@@ -157,7 +156,7 @@ async def test_watchdog_skips_the_ping_after_a_stalled_loop(path_socket: NotifyS
     assert "loop_stalled" == next(e["reason"] for e in logs if e["event"] == "watchdog_skipped")
 
 
-async def test_watchdog_task_returns_without_a_watchdog(path_socket: NotifySocket) -> None:
+async def test_watchdog_task_returns_without_a_watchdog(path_socket: NotifyListener) -> None:
     """With no interval (WatchdogSec unset) the task ends at once and sends nothing."""
     n = Notifier.from_env({"NOTIFY_SOCKET": path_socket.env_value})
     await asyncio.wait_for(watchdog_task(n, lambda: True, None), timeout=1.0)
@@ -166,13 +165,13 @@ async def test_watchdog_task_returns_without_a_watchdog(path_socket: NotifySocke
 
 
 @pytest.mark.skipif(shutil.which("systemd-notify") is None, reason="systemd-notify not installed")
-def test_datagrams_match_systemds_own_client(path_socket: NotifySocket) -> None:
+def test_datagrams_match_systemds_own_client(path_socket: NotifyListener) -> None:
     """READY/STATUS and WATCHDOG datagrams are byte for byte what systemd-notify sends."""
     env = {**os.environ, "NOTIFY_SOCKET": path_socket.env_value}
     for args in (["--ready", "--status=flying mission, 7/12 TPs"], ["WATCHDOG=1"]):
         subprocess.run(["systemd-notify", "--no-block", *args], env=env, check=True, timeout=10)
-    theirs = path_socket.wait_for(2)
+    theirs = path_socket.wait_count(2)
     n = Notifier.from_env({"NOTIFY_SOCKET": path_socket.env_value})
     n.ready("flying mission, 7/12 TPs")
     n.watchdog()
-    assert theirs == path_socket.wait_for(4)[2:]
+    assert theirs == path_socket.wait_count(4)[2:]
