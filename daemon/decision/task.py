@@ -529,22 +529,29 @@ class DecisionTask:
 
     async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the
-        new route begins at TP 11), run in the worker process."""
+        new route begins at TP 11), run in the worker process. A worker that died or hung has been
+        restarted by then: the same situation is asked once more, so the NN detour is not left to
+        stand until the next obstacle."""
         points, order = self._from_next_tp(rr, remaining)
         job = PlanJob(epoch=epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
                       closed=False, obstacles=self._circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="sga", seed=self.cfg.planner.seed, params=sga_params_from_config(self.cfg.planner),
                       hang_s=self.worker_hang_s, slow_s=self.worker_slow_s)
         self.worker_hang_s = self.worker_slow_s = 0.0
-        self.events.emit("replan_requested", epoch=epoch, points=len(points))
-        try:
-            result = await self.worker.plan(job)
-        except asyncio.CancelledError:
-            # Superseded: a newer situation's flow replans; the worker stops this job at its next check.
-            self.events.emit("replan_cancelled", epoch=epoch, current=self.epoch)
-            raise
-        except WorkerUnavailable as exc:
-            self.events.emit("worker_failed", epoch=epoch, error=str(exc), restarts=self.worker.restarts)
+        for attempt in (1, 2):
+            self.events.emit("replan_requested", epoch=epoch, points=len(points), attempt=attempt)
+            try:
+                result = await self.worker.plan(job)
+                break
+            except asyncio.CancelledError:
+                # Superseded: a newer situation's flow replans; the worker stops this job at its next check.
+                self.events.emit("replan_cancelled", epoch=epoch, current=self.epoch)
+                raise
+            except WorkerUnavailable as exc:
+                self.events.emit("worker_failed", epoch=epoch, error=str(exc), restarts=self.worker.restarts,
+                                 attempt=attempt)
+                job = replace(job, hang_s=0.0, slow_s=0.0)
+        else:
             return None
         if not result.ok or result.epoch != self.epoch:
             self.events.emit("replan_discarded", epoch=result.epoch, current=self.epoch, error=result.error)

@@ -31,6 +31,7 @@ class EventLog:
         self.events: list[dict[str, Any]] = []
         self.counts: Counter[str] = Counter()
         self._waiters: list[tuple[str, Callable[[dict], bool] | None, asyncio.Future]] = []
+        self.listeners: list[Callable[[dict[str, Any]], None]] = []  # called with every event; keep them cheap
 
     def emit(self, kind: str, /, **fields: Any) -> dict[str, Any]:
         if "kind" in fields:
@@ -45,6 +46,11 @@ class EventLog:
         if self._file is not None:
             self._file.write(json.dumps(event, default=_jsonable) + "\n")
         log.info(kind, **{k: v for k, v in fields.items() if not isinstance(v, list | dict)})
+        for listener in list(self.listeners):
+            try:
+                listener(event)
+            except Exception as exc:  # a broken listener must not break the emitter
+                log.error("event_listener_failed", listener=repr(listener), error=repr(exc))
         for waiter in list(self._waiters):
             want, predicate, future = waiter
             if want == kind and not future.done() and (predicate is None or predicate(event)):

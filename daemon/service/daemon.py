@@ -28,6 +28,7 @@ from pathguard.logs import get_logger
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
+from pathguard.service.narration import Narrator
 from pathguard.service.planner_worker import PlannerWorker
 
 log = get_logger("daemon")
@@ -133,7 +134,9 @@ class Daemon:
         self.decision = DecisionTask(self.cfg, vehicle, self.reader, worker, self.events, tps_xy,
                                      list(self.targets.labels), reading_clock=self.reading_clock,
                                      speedup=self.speedup, autostart=self.autostart)
+        narrator = Narrator(self.events, vehicle)
         async with asyncio.TaskGroup() as tg:
+            narrating = tg.create_task(narrator.run(), name="narrator")
             sensing = tg.create_task(self.reader.run(self.driver), name="sweep-reader")
             forward = tg.create_task(self._forward_distances(vehicle), name="distance-sensor")
             self.status("uploading mission")
@@ -145,7 +148,7 @@ class Daemon:
             done = asyncio.create_task(self.decision.completed.wait())
             stopping = asyncio.create_task(stop.wait())
             await asyncio.wait({done, stopping, deciding}, return_when=asyncio.FIRST_COMPLETED)
-            for task in (done, stopping, deciding, health, forward, sensing):
+            for task in (done, stopping, deciding, health, forward, sensing, narrating):
                 task.cancel()
         self.events.emit("stopped", completed=self.decision.completed.is_set())
 

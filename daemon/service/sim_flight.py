@@ -47,22 +47,6 @@ TRIGGERS = {"takeoff": "mission_started", "mission_start": "mission_started", "f
             "first_reroute": "reroute", "first_replan": "replan_requested", "first_upload": "upload"}
 
 
-def narration(event: dict[str, Any]) -> str | None:
-    """The STATUSTEXT a ground station shows for a daemon event (None: not worth a line)."""
-    match event["kind"]:
-        case "mission_started":
-            return "pathguard: mission started"
-        case "obstacle":
-            return f"pathguard: obstacle {event['sector']} {event['range_m']:.0f} m"
-        case "reroute":
-            return f"pathguard: reroute {event['side']} to {event['next_tp']}"
-        case "sga_active":
-            return "pathguard: replanned route active"
-        case "home_reached":
-            return f"pathguard: home, {event['tps_visited']} TPs visited"
-    return None
-
-
 def box_corners(box: Any) -> np.ndarray:
     """Plan-view corners of a box obstacle (yaw clockwise from north)."""
     half = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [box.size_e_m / 2, box.size_n_m / 2]
@@ -180,8 +164,7 @@ class SimFlight:
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
                              reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
-                       asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
-                       asyncio.create_task(self._narrate(), name="statustext")]
+                       asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler")]
         if self.scenario.faults:
             # The fault hooks live in the built-in autopilot: an external one is flown as it is.
             self.events.emit("faults_skipped", kinds=[f.kind for f in self.scenario.faults],
@@ -204,19 +187,6 @@ class SimFlight:
 
     def _set_status(self, text: str) -> None:
         self.status_text = text
-
-    async def _narrate(self) -> None:
-        """What the daemon does, as STATUSTEXT for the ground station watching the external autopilot."""
-        seen = 0
-        while True:
-            await asyncio.sleep(0.1)
-            events, vehicle = self.events.events, self.daemon.vehicle
-            for event in events[seen:]:
-                text = narration(event)
-                if text and vehicle is not None:
-                    with contextlib.suppress(Exception):  # a lost line must not stop the flight
-                        await vehicle.statustext(text)
-            seen = len(events)
 
     async def __aexit__(self, *exc: object) -> None:
         await self.close()

@@ -39,6 +39,12 @@ async def test_figure6_diverts_to_tp11_and_flies_the_loop_reversed(tmp_path):
     for name in ("route.png", "events.jsonl", "summary.json"):
         assert (tmp_path / name).stat().st_size > 0
     assert summary == json.loads((tmp_path / "summary.json").read_text())
+    # The ground station was told, in order, as it happened (sent by the companion, 1/195).
+    told = [s.text for s in h.sim.statustexts if (s.sysid, s.compid) == (1, 195) and s.text.startswith("pathguard:")]
+    expected = ["pathguard: mission started", "pathguard: reroute left to TP11", "pathguard: replanned route active",
+                "pathguard: home, 11 TPs visited"]
+    assert expected == [t for t in told if t in expected]
+    assert any(t.startswith("pathguard: obstacle head") for t in told)
 
 
 async def test_no_obstacle_flies_the_planned_route_unchanged(tmp_path):

@@ -151,17 +151,21 @@ async def test_lidar_spikes_do_not_beat_the_debounce(tmp_path):
 
 @pytest.mark.parametrize("name", ["worker_kill", "worker_hang"])
 async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tmp_path, name):
-    """A killed or hung SGA worker leaves the NN route in force; it is restarted and the next replan succeeds."""
+    """A killed or hung SGA worker leaves the NN route in force; it is restarted, and the same
+    situation's replan, asked again of the new worker, replaces the NN detour."""
     summary, h = await fly(name, tmp_path)
     flown_ok(summary)
     failed = h.of_kind("worker_failed")
-    assert 1 == len(failed)
+    assert [1] == [e["attempt"] for e in failed]
     assert summary["worker_restarts"] >= 1
     epoch = failed[0]["epoch"]
-    assert epoch in [e["epoch"] for e in h.of_kind("nn_active")]
-    assert epoch not in [e["epoch"] for e in h.of_kind("sga_active")]
-    later = [e for e in h.of_kind("sga_active") if e["epoch"] > epoch]
-    assert later, "a replan after the worker failure succeeded"
+    k = kinds(h)
+    nn = next(e for e in h.of_kind("nn_active") if e["epoch"] == epoch)
+    retried = next(e for e in h.of_kind("replan_requested") if (e["epoch"], e["attempt"]) == (epoch, 2))
+    sga = next(e for e in h.of_kind("sga_active") if e["epoch"] == epoch)
+    assert h.events.index(nn) < h.events.index(sga)  # the NN route flew meanwhile
+    assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(sga)
+    assert "replan" in k[h.events.index(retried):h.events.index(sga)]
 
 
 # ---------------------------------------------------------------------------- uploads

@@ -20,7 +20,8 @@ import pytest
 
 from pathguard.drivers.home_world import place_scenario
 from pathguard.link.state import Home, PlaneMode
-from pathguard.service.sim_flight import SimFlight, narration
+from pathguard.service.narration import narration
+from pathguard.service.sim_flight import SimFlight
 from pathguard.sim.autopilot import SimAutopilot
 from pathguard.sim.scenario import load_scenario
 
