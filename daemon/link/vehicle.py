@@ -737,7 +737,7 @@ class Vehicle:
                 await self._command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
                 break
             except CommandError as exc:
-                reason = self._prearm_reason(n_since)
+                reason = await self._prearm_reason(n_since)
                 if exc.result not in _ARM_REFUSALS or time.monotonic() + ARM_RETRY_S > deadline:
                     raise CommandError("arm()", f"{exc.result}: {reason or 'no PreArm reason given'}") from None
                 log.warning("arm_refused", result=exc.result, reason=reason, retry_s=ARM_RETRY_S)
@@ -777,11 +777,17 @@ class Vehicle:
             raise LinkError("change_altitude(): no valid position to hold")
         await self.reposition(s.lat_deg, s.lon_deg, alt_rel_m)
 
-    def _prearm_reason(self, since: int) -> str | None:
-        """The newest "PreArm"/"Arm" STATUSTEXT among those received since the ``since``-th."""
-        new = self._statustext_count - since
-        texts = [t for _, t in self.statustexts[-new:]] if new > 0 else []
-        return next((t for t in reversed(texts) if t.startswith(("PreArm", "Arm"))), None)
+    async def _prearm_reason(self, since: int, wait_s: float = 0.5) -> str | None:
+        """The newest "PreArm"/"Arm" STATUSTEXT among those received since the ``since``-th; the text
+        comes by its own path (not MAVSDK's command ack), so it may land a moment after the refusal."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            new = self._statustext_count - since
+            texts = [t for _, t in self.statustexts[-new:]] if new > 0 else []
+            reason = next((t for t in reversed(texts) if t.startswith(("PreArm", "Arm"))), None)
+            if reason is not None or time.monotonic() >= deadline:
+                return reason
+            await asyncio.sleep(0.02)
 
     async def set_current_item(self, seq: int) -> None:
         """MISSION_SET_CURRENT through mission_raw (after a reconnect MAVSDK needs a download first)."""

@@ -43,6 +43,10 @@ log = get_logger("sim_flight")
 SAMPLE_S = 0.02  # wall period of the truth sampler (track, clearance)
 UPLOAD_RESULTS = {"error": mavlink.MAV_MISSION_ERROR, "denied": mavlink.MAV_MISSION_DENIED,
                   "invalid": mavlink.MAV_MISSION_INVALID, "no_space": mavlink.MAV_MISSION_NO_SPACE, "timeout": None}
+# Faults whose hooks are on the companion's side (the LIDAR, the worker): injected against any
+# autopilot, ArduPlane SITL included. The others need the built-in autopilot's hooks.
+COMPANION_FAULTS = frozenset({"lidar_stale", "lidar_disconnect", "lidar_garbage", "lidar_spike", "worker_kill",
+                              "worker_hang", "worker_slow"})
 TRIGGERS = {"takeoff": "mission_started", "mission_start": "mission_started", "first_detection": "obstacle",
             "first_reroute": "reroute", "first_replan": "replan_requested", "first_upload": "upload"}
 
@@ -164,11 +168,12 @@ class SimFlight:
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
                              reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
-                       asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler")]
-        if self.scenario.faults:
-            # The fault hooks live in the built-in autopilot: an external one is flown as it is.
-            self.events.emit("faults_skipped", kinds=[f.kind for f in self.scenario.faults],
-                             reason="external autopilot")
+                       asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
+                       asyncio.create_task(self._inject_faults(), name="faults")]
+        skipped = [f.kind for f in self.scenario.faults if f.kind not in COMPANION_FAULTS]
+        if skipped:
+            # Their hooks live in the built-in autopilot: an external one is flown as it is.
+            self.events.emit("faults_skipped", kinds=skipped, reason="external autopilot")
         return self
 
     def now_s(self) -> float:
@@ -293,19 +298,19 @@ class SimFlight:
     async def _inject_faults(self) -> None:
         async with asyncio.TaskGroup() as tg:
             for spec in self.scenario.faults:
-                tg.create_task(self._one_fault(spec))
+                if self.sim is not None or spec.kind in COMPANION_FAULTS:
+                    tg.create_task(self._one_fault(spec))
 
     async def _one_fault(self, spec: Any) -> None:
-        sim = self.sim
         if spec.trigger is not None:
             while self.events is None:
                 await asyncio.sleep(0.01)
             await self.events.wait_for(TRIGGERS[spec.trigger], timeout=3600.0)
             await asyncio.sleep(spec.delay_s / self.speedup)
         else:
-            while sim.sim_time_s < spec.at_s:
+            while self.now_s() < spec.at_s:
                 await asyncio.sleep(0.01)
-        record = {"fault": spec.kind, "sim_t_s": round(sim.sim_time_s, 2), "duration_s": spec.duration_s}
+        record = {"fault": spec.kind, "sim_t_s": round(self.now_s(), 2), "duration_s": spec.duration_s}
         self.apply_fault(spec)
         self.faults.append(record)
         self.events.emit("fault_injected", **record)

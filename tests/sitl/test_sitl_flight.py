@@ -143,3 +143,25 @@ async def test_external_mode_waits_arms_then_auto_and_tells_the_gcs(tmp_path):
             assert flight.events.of_kind("mission_started")[0]["t_s"] >= 3.0 - 0.5  # not before Home was valid
     finally:
         await asyncio.to_thread(sim.stop)
+
+
+async def test_companion_side_faults_are_injected_against_an_external_autopilot(repo, tmp_path):
+    """LIDAR and worker faults live on the companion: a fault scenario against an external autopilot
+    injects them (here a stale LIDAR, whose failsafe follows) and names the autopilot-side ones it skips."""
+    text = (repo / "config/scenarios/faults/lidar_stale.toml").read_text()
+    text += '\n[[fault]]\nkind = "mode_override"\ntrigger = "mission_start"\ndelay_s = 500.0\nmode = "FBWA"\n'
+    path = tmp_path / "stale_external.toml"
+    path.write_text(text)
+    port = free_udp_port()
+    sim = SimAutopilot(f"udpout:127.0.0.1:{port}", scenario=load_scenario(path), speedup=SPEEDUP, warmup_s=0.5)
+    sim.start()
+    try:
+        async with SimFlight(path, out_dir=tmp_path, speedup=SPEEDUP,
+                             autopilot_url=f"udpin://127.0.0.1:{port}") as flight:
+            injected = await flight.events.wait_for("fault_injected", timeout=60.0)
+            failsafe = await flight.events.wait_for("failsafe", timeout=30.0)
+            assert "lidar_stale" == injected["fault"]
+            assert injected["sim_t_s"] <= failsafe["sim_t_s"] <= injected["sim_t_s"] + injected["duration_s"]
+            assert [["mode_override"]] == [e["kinds"] for e in flight.events.of_kind("faults_skipped")]
+    finally:
+        await asyncio.to_thread(sim.stop)
