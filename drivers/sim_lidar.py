@@ -141,6 +141,9 @@ class SimLidar:
     # -- LidarDriver ------------------------------------------------------------------------------
 
     async def readings(self) -> AsyncIterator[Reading]:
+        # Readings start when someone reads, as a port's do when it is opened: the time since this
+        # driver was made is not replayed in one burst.
+        self._next_t = max(self._next_t, self.clock())
         while not self._closed:
             batch = self._batch()
             for reading in batch:

@@ -57,6 +57,7 @@ async def test_readings_at_rate_in_clock_time_with_noise_and_out_of_range():
             got.append(r)
 
     task = asyncio.create_task(consume())
+    await asyncio.sleep(0)  # reading starts at t = 0
     for _ in range(100):
         clock.t += 0.02  # 2 s of simulated time
         await asyncio.sleep(0.003)
@@ -134,3 +135,24 @@ def test_static_world_driver_from_a_scenario_file(repo):
     assert 1 == len(lidar.world.obstacles)
     assert 54.4 == round(lidar.pose_source().heading_deg, 1)
     assert math.isclose(50.0, lidar.pose_source().alt_rel_m)
+
+
+async def test_reading_starts_when_the_consumer_does_not_when_the_driver_was_made():
+    """Time between making the driver and reading it is not replayed as one burst of readings."""
+    clock = Clock()
+    lidar = SimLidar(TOWER, lambda: POSE, CFG, clock=clock, noise_m=0.0)
+    clock.t = 10.0  # 5000 readings' worth of waiting before anyone reads
+    got = []
+
+    async def consume():
+        async for r in lidar.readings():
+            got.append(r)
+
+    task = asyncio.create_task(consume())
+    await asyncio.sleep(0.01)
+    clock.t = 10.1
+    await asyncio.sleep(0.01)
+    await lidar.close()
+    await asyncio.wait_for(task, 1.0)
+    assert 40 <= len(got) <= 52  # 0.1 s at 500 Hz, give or take a batch edge
+    assert min(r.t_monotonic for r in got) >= 10.0
