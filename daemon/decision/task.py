@@ -126,6 +126,7 @@ class DecisionTask:
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
+        self._holds: set[asyncio.Task] = set()  # reflex surface overrides being held
         self.failsafes = 0
         self.uploads: dict[str, int] = {}  # upload outcomes, counted
         self.upload_retries = 0
@@ -449,6 +450,7 @@ class DecisionTask:
         try:
             await asyncio.sleep(0)  # the reflex task sends its command in its first step
             detour = self._detour_legs(rr, remaining) if remaining else []
+            await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
             nn_plan = self._nn_plan(epoch, rr, remaining, detour) if remaining else RoutePlan(epoch, "nn", tuple(
                 self._with_frame([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
@@ -570,7 +572,9 @@ class DecisionTask:
                 s = row.surfaces
                 started = asyncio.Event()
                 cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, s.throttle_pct)
-                asyncio.get_running_loop().create_task(self._hold_override(cmd, started))
+                hold = asyncio.get_running_loop().create_task(self._hold_override(cmd, started))
+                self._holds.add(hold)  # outlives this flow: held for REFLEX_S, then released
+                hold.add_done_callback(self._holds.discard)
                 await asyncio.wait_for(started.wait(), REFLEX_S)
                 return
             lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
@@ -733,3 +737,7 @@ class DecisionTask:
         if self._flow is not None:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._flow
+        for hold in list(self._holds):  # each releases its override on the way out
+            hold.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await hold

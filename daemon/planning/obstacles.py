@@ -10,6 +10,7 @@ between corners, then the best first and last corner for each blocked pair of po
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -65,6 +66,41 @@ def segments_clear(p: np.ndarray, q: np.ndarray, centres: np.ndarray, radii: np.
     return clear
 
 
+@functools.lru_cache(maxsize=4)  # a few situations back; each is v^2 floats (v = 24 per obstacle)
+def _corner_graph(obstacles: tuple[Obstacle, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polygon corners round ``obstacles`` and the shortest corner-to-corner distances (and the
+    visible edges they are made of). Cached: a reroute asks for the same obstacles several times,
+    and the obstacle map changes far less often than that. The arrays are read-only."""
+    centres = np.array([[o.x_m, o.y_m] for o in obstacles], dtype=float).reshape(-1, 2)
+    radii = np.array([o.radius_m for o in obstacles], dtype=float)
+    k = ARC_VERTICES
+    angles = 2.0 * np.pi * np.arange(k) / k
+    ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    outer = radii / math.cos(math.pi / k) * (1.0 + CLEARANCE)
+    corners = (centres[:, None, :] + outer[:, None, None] * ring[None, :, :]).reshape(-1, 2)
+    # Corners inside another circle (overlapping obstacles) cannot be flown to.
+    inside = np.zeros(len(corners), dtype=bool)
+    for c, r in zip(centres, radii, strict=True):
+        inside |= np.sum((corners - c) ** 2, axis=1) < r * r
+    corners = corners[~inside]
+    v = len(corners)
+    dist = edge = np.zeros((0, 0))
+    if v:
+        seen = segments_clear(corners[:, None, :], corners[None, :, :], centres, radii)
+        edge = np.sqrt(np.sum((corners[:, None, :] - corners[None, :, :]) ** 2, axis=2))
+        edge = np.where(seen, edge, np.inf)
+        np.fill_diagonal(edge, np.inf)
+        dist = edge.copy()
+        np.fill_diagonal(dist, 0.0)
+        through = np.empty_like(dist)
+        for m in range(v):  # Floyd-Warshall in place (the NN reroute runs on the event loop: keep it lean)
+            np.add(dist[:, m:m + 1], dist[m:m + 1, :], out=through)
+            np.minimum(dist, through, out=dist)
+    for array in (corners, dist, edge):
+        array.flags.writeable = False
+    return corners, dist, edge
+
+
 class DetourGraph:
     """Shortest obstacle-free ways between points, for one set of obstacles."""
 
@@ -72,32 +108,7 @@ class DetourGraph:
         self.obstacles = obstacles
         self.centres = np.array([[o.x_m, o.y_m] for o in obstacles], dtype=float).reshape(-1, 2)
         self.radii = np.array([o.radius_m for o in obstacles], dtype=float)
-        k = ARC_VERTICES
-        angles = 2.0 * np.pi * np.arange(k) / k
-        ring = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        outer = self.radii / math.cos(math.pi / k) * (1.0 + CLEARANCE)
-        corners = (self.centres[:, None, :] + outer[:, None, None] * ring[None, :, :]).reshape(-1, 2)
-        # Corners inside another circle (overlapping obstacles) cannot be flown to.
-        inside = np.zeros(len(corners), dtype=bool)
-        for c, r in zip(self.centres, self.radii, strict=True):
-            inside |= np.sum((corners - c) ** 2, axis=1) < r * r
-        self.corners = corners[~inside]
-        v = len(self.corners)
-        if v:
-            seen = segments_clear(self.corners[:, None, :], self.corners[None, :, :], self.centres, self.radii)
-            dist = np.sqrt(np.sum((self.corners[:, None, :] - self.corners[None, :, :]) ** 2, axis=2))
-            dist = np.where(seen, dist, np.inf)
-            np.fill_diagonal(dist, 0.0)
-            nxt = np.where(np.isfinite(dist), np.arange(v)[None, :], -1)
-            for m in range(v):  # Floyd-Warshall; next hop kept to rebuild the corner path
-                through = dist[:, m:m + 1] + dist[m:m + 1, :]
-                better = through < dist
-                dist = np.where(better, through, dist)
-                nxt = np.where(better, nxt[:, m:m + 1], nxt)
-            self.corner_dist, self.corner_next = dist, nxt
-        else:
-            self.corner_dist = np.zeros((0, 0))
-            self.corner_next = np.zeros((0, 0), dtype=int)
+        self.corners, self.corner_dist, self._edge = _corner_graph(tuple(obstacles))
 
     def check_points(self, xy: np.ndarray) -> None:
         for j, (c, r) in enumerate(zip(self.centres, self.radii, strict=True)):
@@ -159,7 +170,9 @@ class DetourGraph:
         last = int((self._to_corner[a] + self._reach[b]).argmin())
         u = int(self._first[a, last])
         path = [u]
-        while path[-1] != last:
-            path.append(int(self.corner_next[path[-1], last]))
+        for _ in range(len(self.corners)):  # the next hop on a shortest path: an edge, then the rest
+            if path[-1] == last:
+                break
+            path.append(int((self._edge[path[-1]] + self.corner_dist[:, last]).argmin()))
         pts = self.corners[path]
         return pts[::-1] if flip else pts

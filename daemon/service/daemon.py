@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import math
 import sys
 import time
@@ -139,6 +140,10 @@ class Daemon:
             narrating = tg.create_task(narrator.run(), name="narrator")
             sensing = tg.create_task(self.reader.run(self.driver), name="sweep-reader")
             forward = tg.create_task(self._forward_distances(vehicle), name="distance-sensor")
+            # Everything start-up made lives as long as the daemon: out of the collector's sight, a
+            # full collection (~30 ms over MAVSDK, numpy and the planner) never stalls the flight.
+            gc.collect()
+            gc.freeze()
             self.status("uploading mission")
             await self.decision.start_mission()
             self.ready.set()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 
 import pytest
@@ -48,8 +49,12 @@ async def test_figure6_diverts_to_tp11_and_flies_the_loop_reversed(tmp_path):
 
 
 async def test_no_obstacle_flies_the_planned_route_unchanged(tmp_path):
-    """Without obstacles there is no reroute, and the TPs are flown in the planned order."""
+    """Without obstacles there is no reroute, and the TPs are flown in the planned order. What
+    start-up made is frozen out of the garbage collector before the flight (no full-collection stall)."""
+    gc.unfreeze()
+    assert 0 == gc.get_freeze_count()
     summary, h = await fly("no_obstacle", tmp_path)
+    assert gc.get_freeze_count() > 10_000
     flown_ok(summary)
     assert (0, 0) == (summary["reroutes"], summary["replans"])
     assert h.of_kind("plan")[0]["order"] == summary["tps_visited"]

@@ -83,3 +83,22 @@ def test_bad_obstacles_are_refused():
         plan_route([(0, 0), (1, 1), (5, 0)], obstacles=[(3, 3, -1)])
     with pytest.raises(ValueError, match=r"obstacle 0 must be"):
         plan_route([(0, 0), (1, 1), (5, 0)], obstacles=[(3, 3)])
+
+
+def test_the_corner_graph_is_shared_between_plans_over_the_same_obstacles_and_cannot_be_changed():
+    """A reroute plans twice over the same obstacles: the second reuses the first's corner graph
+    (read-only, so one plan cannot corrupt the next), and the routes match a fresh computation."""
+    from pathguard.planning.obstacles import DetourGraph, _corner_graph
+
+    xy, obstacles = scene(3)
+    _corner_graph.cache_clear()
+    first = plan_route(xy, algorithm="nn", obstacles=obstacles)
+    second = plan_route(xy, algorithm="nn", obstacles=[(o.x_m, o.y_m, o.radius_m) for o in obstacles])
+    info = _corner_graph.cache_info()
+    assert (1, 1) == (info.misses, info.hits)
+    np.testing.assert_array_equal(first.waypoints_xy, second.waypoints_xy)
+    graph = DetourGraph(tuple(obstacles))
+    with pytest.raises(ValueError):
+        graph.corner_dist[0, 0] = 1.0
+    _corner_graph.cache_clear()
+    np.testing.assert_array_equal(first.waypoints_xy, plan_route(xy, algorithm="nn", obstacles=obstacles).waypoints_xy)
