@@ -55,6 +55,7 @@ HORIZONTAL_SECTORS = ("head", "left", "right")
 FAILSAFE_CONFIRM_S = 1.0  # LIDAR unhealthy this long (reading clock) before the failsafe: one late batch is no outage
 FAILSAFE_CONFIRM_WALL_S = 0.3  # ... and this long in wall time
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
+REFLEX_WIRE_WAIT_S = 0.005  # the most the NN planning waits for the reflex command to leave
 
 
 @dataclass
@@ -127,6 +128,7 @@ class DecisionTask:
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._holds: set[asyncio.Task] = set()  # reflex surface overrides being held
+        self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
         self.failsafes = 0
         self.uploads: dict[str, int] = {}  # upload outcomes, counted
         self.upload_retries = 0
@@ -363,32 +365,51 @@ class DecisionTask:
             ids.add(obstacle.id)
             if new:
                 self.epoch += 1
-                self.events.emit("obstacle", sector=name, range_m=round(sector.range_m, 2), epoch=self.epoch,
-                                 **obstacle.as_dict())
+                self._untold.append(("obstacle", {"sector": name, "range_m": round(sector.range_m, 2),
+                                                  "epoch": self.epoch, **obstacle.as_dict()}))
         return ids
+
+    def _tell(self) -> None:
+        """Emit the events held back while a reflex was due (writing them costs ~0.2 ms each)."""
+        untold, self._untold = self._untold, []
+        for kind, fields in untold:
+            self.events.emit(kind, **fields)
 
     async def on_sweep(self, sweep: Any) -> None:
         s = self.vehicle.state
         if not sweep["head"].blocked or not self._flying(s):
             return
+        started = False
+        try:
+            started = self._decide(sweep, s)
+        finally:
+            if not started:
+                self._tell()  # no reflex on its way: nothing to wait for
+
+    def _decide(self, sweep: Any, s: VehicleState) -> bool:
+        """Start a reroute (or climb) flow for this sweep if it needs one; True if it did."""
         ids = self._localize(sweep, s)
         row = self.table.decide(sweep.blocked)
         urgent = ((sweep["head"].range_m or math.inf) < URGENT_FRACTION * self.cfg.lidar.block_range_m
                   and self._route_hits_obstacles(s, ids))
         if self.manoeuvre is not None and ids <= self.manoeuvre.obstacles and not urgent:
-            return  # the manoeuvre in force already answers this obstacle
+            return False  # the manoeuvre in force already answers this obstacle
         if self.manoeuvre is None and not ids - self._answered and not urgent:
             route = np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)])
             if not route_blocked(route, self._circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
-                return  # the route in force already passes it
+                return False  # the route in force already passes it
         self.epoch += 1
+        if self._flow is not None and not self._flow.done():
+            self._tell()  # cancelling the older flow logs events of its own: what caused that comes first
         self._cancel_flow()
-        self.events.emit("decision", epoch=self.epoch, bits=row.bits, case=row.case, decision=row.decision,
-                         nn_side=row.nn_side, head_range_m=round(sweep["head"].range_m or -1, 2),
-                         aileron_deg=row.surfaces.aileron_deg, elevator_deg=row.surfaces.elevator_deg,
-                         rudder_deg=row.surfaces.rudder_deg, throttle_pct=row.surfaces.throttle_pct)
+        self._untold.append(("decision", {
+            "epoch": self.epoch, "bits": row.bits, "case": row.case, "decision": row.decision, "nn_side": row.nn_side,
+            "head_range_m": round(sweep["head"].range_m or -1, 2), "aileron_deg": row.surfaces.aileron_deg,
+            "elevator_deg": row.surfaces.elevator_deg, "rudder_deg": row.surfaces.rudder_deg,
+            "throttle_pct": row.surfaces.throttle_pct}))
         self._flow = asyncio.create_task(self._reroute_flow(self.epoch, row, ids, sweep, s), name="reroute")
         self._flow.add_done_callback(self._flow_done)
+        return True
 
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
@@ -420,7 +441,27 @@ class DecisionTask:
         """Wall seconds since the reading that caused ``sweep``."""
         return max(0.0, (self.reading_clock() - sweep.reading_t) / max(1e-9, self.speedup))
 
+    async def _reflex_first(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float
+                            ) -> asyncio.Task:
+        """Start the reflex and yield until its command is on the wire (at most REFLEX_WIRE_WAIT_S):
+        nothing else (event writing, NN planning) holds the loop or the GIL before it goes."""
+        t_call = time.monotonic()
+        reflex = asyncio.create_task(self._reflex(row, target_xy, alt_rel_m, t_reading), name="reflex")
+        name = "RC_CHANNELS_OVERRIDE" if self.cfg.avoidance.actuation == "rc_override" else "COMMAND_INT"
+        await asyncio.sleep(0)  # the reflex task sends its command in its first step
+        while not reflex.done() and (self.vehicle.sent_monotonic(name) or 0.0) < t_call \
+                and time.monotonic() - t_call < REFLEX_WIRE_WAIT_S:
+            await asyncio.sleep(0.0002)
+        self._tell()
+        return reflex
+
     async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
+        try:
+            await self._reroute_flow_inner(epoch, row, ids, sweep, s)
+        finally:
+            self._tell()
+
+    async def _reroute_flow_inner(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
         self._answered = self._answered | ids
         pos = self._position(s)
@@ -445,10 +486,10 @@ class DecisionTask:
         self.reroutes += 1
         self.temporary_xy.extend(map(tuple, rr.temporary_xy.tolist()))
         # Reflex: Table 1's manoeuvre goes on the wire first; the NN route is built while it flies.
-        reflex = asyncio.create_task(self._reflex(row, rr.temporary_xy[0], s.alt_rel_m, t_reading), name="reflex")
+        reflex: asyncio.Task | None = None
         worker_job = None
         try:
-            await asyncio.sleep(0)  # the reflex task sends its command in its first step
+            reflex = await self._reflex_first(row, rr.temporary_xy[0], s.alt_rel_m, t_reading)
             detour = self._detour_legs(rr, remaining) if remaining else []
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
@@ -598,7 +639,12 @@ class DecisionTask:
         target = np.array(leg.xy) if leg is not None and leg.role != "return" else np.zeros(2)
         self.manoeuvre = Manoeuvre("climb", epoch, set(ids), self.reading_clock(), resume_seq=seq)
         self.reroutes += 1
-        await self._reflex(row, target, s.alt_rel_m + gain, t_reading)
+        reflex = await self._reflex_first(row, target, s.alt_rel_m + gain, t_reading)
+        try:
+            await reflex
+        finally:
+            if not reflex.done():
+                reflex.cancel()
         self.events.emit("climb", epoch=epoch, gain_m=gain, resume_seq=seq)
 
     # ------------------------------------------------------------------ housekeeping
