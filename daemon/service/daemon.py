@@ -141,7 +141,7 @@ class Daemon:
             sensing = tg.create_task(self.reader.run(self.driver), name="sweep-reader")
             forward = tg.create_task(self._forward_distances(vehicle), name="distance-sensor")
             # Everything start-up made lives as long as the daemon: out of the collector's sight, a
-            # full collection (~30 ms over MAVSDK, numpy and the planner) never stalls the flight.
+            # full collection (30-50 ms over MAVSDK, numpy and the planner) never stalls a long flight.
             gc.collect()
             gc.freeze()
             self.status("uploading mission")
