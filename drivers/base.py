@@ -124,3 +124,25 @@ class ReadingBuffer:
                 yield items.popleft()
             event.clear()
             await event.wait()
+
+
+class BufferedDriver:
+    """A driver whose device feeds a ``ReadingBuffer`` from a task or thread: ``readings()`` starts
+    the device, streams the buffer, and closes the device when its consumer stops. Subclasses set
+    ``_buffer`` and define ``_start()`` (idempotent) and ``close()``."""
+
+    _buffer: ReadingBuffer
+
+    def _start(self) -> None:
+        raise NotImplementedError
+
+    async def close(self) -> None:
+        raise NotImplementedError
+
+    async def readings(self) -> AsyncIterator[Reading]:
+        self._start()
+        try:
+            async for reading in self._buffer.stream():
+                yield reading
+        finally:
+            await self.close()

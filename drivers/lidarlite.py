@@ -29,10 +29,10 @@ import asyncio
 import contextlib
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import Callable
 from typing import Literal, Protocol
 
-from pathguard.drivers.base import DriverStatus, Reading, ReadingBuffer
+from pathguard.drivers.base import BufferedDriver, DriverStatus, Reading, ReadingBuffer
 from pathguard.drivers.error_log import ErrorLog
 from pathguard.drivers.pointing import PointingSchedule
 from pathguard.logs import get_logger
@@ -67,7 +67,7 @@ def open_smbus(bus: int) -> I2CBus:
     return SMBus(bus)
 
 
-class LidarLiteDriver:
+class LidarLiteDriver(BufferedDriver):
     """A LIDAR-Lite as a ``LidarDriver``; ``open_bus(bus_number)`` is smbus2.SMBus by default."""
 
     def __init__(self, bus: int = 1, address: int = ADDRESS, *, variant: Literal["v3", "v3hp"] = "v3",
@@ -222,14 +222,6 @@ class LidarLiteDriver:
         self._thread = threading.Thread(target=self._run_thread, args=(loop,),
                                         name="lidarlite-i2c", daemon=True)
         self._thread.start()
-
-    async def readings(self) -> AsyncIterator[Reading]:
-        self._start()
-        try:
-            async for reading in self._buffer.stream():
-                yield reading
-        finally:
-            await self.close()
 
     async def close(self) -> None:
         self._stop.set()

@@ -13,11 +13,11 @@ import asyncio
 import contextlib
 import os
 import time
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import Awaitable, Callable
 
 import serial
 
-from pathguard.drivers.base import DriverStatus, Reading, ReadingBuffer
+from pathguard.drivers.base import BufferedDriver, DriverStatus
 from pathguard.drivers.error_log import ErrorLog
 from pathguard.logs import get_logger
 
@@ -147,14 +147,13 @@ class SerialLink:
             self._close(asyncio.get_running_loop())
 
 
-class SerialDriver:
+class SerialDriver(BufferedDriver):
     """What every UART driver shares: its ``SerialLink`` runs while ``readings()`` is iterated,
     and ``close()`` stops it. Subclasses set ``link``, ``parser``, ``_errors``, ``_buffer`` and
     ``TASK_NAME``."""
 
     TASK_NAME = "serial"
     link: SerialLink
-    _buffer: ReadingBuffer
     _task: asyncio.Task[None] | None = None
 
     def _feed(self, data: bytes) -> list:
@@ -167,14 +166,9 @@ class SerialDriver:
             parser.errors.clear()
         return out
 
-    async def readings(self) -> AsyncIterator[Reading]:
+    def _start(self) -> None:
         if self._task is None or self._task.done():
             self._task = asyncio.create_task(self.link.run(), name=self.TASK_NAME)
-        try:
-            async for reading in self._buffer.stream():
-                yield reading
-        finally:
-            await self.close()
 
     async def close(self) -> None:
         task, self._task = self._task, None
