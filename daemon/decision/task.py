@@ -426,6 +426,7 @@ class DecisionTask:
 
     def _flow_done(self, task: asyncio.Task) -> None:
         """A reroute flow that failed is reported, never silent; its pending plan is retried by the tick."""
+        self._tell()  # a flow that ended before its reflex went out still logs what caused it
         if not task.cancelled() and task.exception() is not None:
             exc = task.exception()
             log.error("reroute_failed", error=repr(exc))
@@ -456,12 +457,6 @@ class DecisionTask:
         return reflex
 
     async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
-        try:
-            await self._reroute_flow_inner(epoch, row, ids, sweep, s)
-        finally:
-            self._tell()
-
-    async def _reroute_flow_inner(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
         self._answered = self._answered | ids
         pos = self._position(s)
