@@ -23,12 +23,6 @@ PATHGUARD = Path(sys.executable).parent / "pathguard"
 MISSION = REPO / "config" / "missions" / "figure6.plan"
 
 
-@contextlib.contextmanager
-def notify_socket() -> Iterator[NotifyListener]:
-    with NotifyListener() as sock:
-        yield sock
-
-
 def write_config(folder: Path, extra: str = "", *, mission: Path = MISSION, ready_when: str = "lidar",
                  service: str = "") -> Path:
     """A config for a test run: its own state dir, ``extra`` sections, ``service`` keys under [service]."""

@@ -23,7 +23,6 @@ from .run_kit import (
     RunProcess,
     link_url,
     new_port,
-    notify_socket,
     pid_alive,
     read_events,
     record_folders,
@@ -66,7 +65,7 @@ def life(tmp_path_factory) -> Lifetime:
     folder = tmp_path_factory.mktemp("run-life")
     config = write_config(folder)
     port = new_port()
-    with notify_socket() as notify:
+    with NotifyListener() as notify:
         run = start_run(folder, config, link_url(port), notify, watchdog_usec=WATCHDOG_USEC, stall_s=STALL_S)
         life = Lifetime(folder, link_url(port), notify, run)
         try:

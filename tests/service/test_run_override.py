@@ -10,8 +10,9 @@ from pathlib import Path
 from pathguard.missions import GeoPoint, Mission, TargetPoint, write_waypoints
 from pathguard.service.sim_flight import scenario_targets
 from pathguard.sim.scenario import load_scenario
+from pathguard.testing import NotifyListener
 
-from .run_kit import REPO, link_url, new_port, notify_socket, sim_autopilot, start_run, stop_gracefully, write_config
+from .run_kit import REPO, link_url, new_port, sim_autopilot, start_run, stop_gracefully, write_config
 
 SCENARIO = REPO / "config" / "scenarios" / "left_turn.toml"
 LEAVE, RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE channels 1-8: ignore / hand back to the radio
@@ -39,7 +40,7 @@ def test_sigterm_during_a_reflex_override_releases_it_before_exit(tmp_path: Path
              '[avoidance]\nactuation = "rc_override"\n')
     config = write_config(tmp_path, extra, mission=_mission_file(tmp_path), service="start_mission = true")
     port = new_port()
-    with notify_socket() as notify, sim_autopilot(port, scenario=SCENARIO, speedup=4.0) as sim:
+    with NotifyListener() as notify, sim_autopilot(port, scenario=SCENARIO, speedup=4.0) as sim:
         run = start_run(tmp_path, config, link_url(port), notify)
         try:
             deadline = time.monotonic() + 60.0

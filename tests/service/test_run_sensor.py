@@ -7,8 +7,9 @@ import time
 from pathlib import Path
 
 from pathguard.drivers.emulators import Pty, TFminiEmulator
+from pathguard.testing import NotifyListener
 
-from .run_kit import link_url, new_port, notify_socket, sim_autopilot, start_run, stop_gracefully, write_config
+from .run_kit import link_url, new_port, sim_autopilot, start_run, stop_gracefully, write_config
 
 RATE_HZ = 100.0
 
@@ -21,7 +22,7 @@ def test_watchdog_pings_stop_when_the_sensor_goes_quiet(tmp_path: Path) -> None:
     config = write_config(tmp_path, f'[lidar]\ndriver = "tfmini"\nport = "{pty.path}"\nrate_hz = {RATE_HZ}\n')
     port = new_port()
     try:
-        with notify_socket() as notify, sim_autopilot(port):
+        with NotifyListener() as notify, sim_autopilot(port):
             run = start_run(tmp_path, config, link_url(port), notify, watchdog_usec=1_000_000)
             try:
                 t_ready, message = notify.wait_for("READY=1", 30.0)

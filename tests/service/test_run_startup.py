@@ -9,11 +9,12 @@ import subprocess
 import time
 from pathlib import Path
 
+from pathguard.testing import NotifyListener
+
 from .run_kit import (
     PATHGUARD,
     link_url,
     new_port,
-    notify_socket,
     read_events,
     record_folders,
     sim_autopilot,
@@ -43,7 +44,7 @@ def test_a_bad_config_tells_systemd_why_in_a_status_line(tmp_path: Path) -> None
     """Under systemd the configuration error is also the last STATUS line, and no READY is sent."""
     config = tmp_path / "pathguard.toml"
     config.write_text("[autopilot]\nsystem_id = 300\n")
-    with notify_socket() as notify:
+    with NotifyListener() as notify:
         run = start_run(tmp_path, config, link_url(new_port()), notify)
         assert 2 == run.wait(30)
         time.sleep(0.1)
@@ -87,7 +88,7 @@ def test_sigterm_while_waiting_for_the_autopilot_exits_0_quickly(tmp_path: Path)
     """Stopped before any autopilot answers, the daemon sends STOPPING=1 and exits 0 within 5 s."""
     config = write_config(tmp_path)
     url = link_url(new_port())
-    with notify_socket() as notify:
+    with NotifyListener() as notify:
         run = start_run(tmp_path, config, url, notify)
         try:
             notify.wait_for(f"STATUS=waiting for autopilot on {url}", 20.0)
@@ -107,7 +108,7 @@ def test_sigint_stops_like_sigterm_and_records_under_state_directory(tmp_path: P
     config = write_config(tmp_path)
     url = link_url(new_port())
     state = tmp_path / "systemd-state"
-    with notify_socket() as notify:
+    with NotifyListener() as notify:
         run = start_run(tmp_path, config, url, notify, state_directory=state)
         try:
             notify.wait_for(f"STATUS=waiting for autopilot on {url}", 20.0)
@@ -124,7 +125,7 @@ def test_no_sensor_with_ready_when_lidar_fails_after_lidar_timeout(tmp_path: Pat
     after [service] lidar_timeout_s with a STATUS saying so."""
     config = write_config(tmp_path, NO_SENSOR, service="lidar_timeout_s = 1.0")
     port = new_port()
-    with notify_socket() as notify, sim_autopilot(port):
+    with NotifyListener() as notify, sim_autopilot(port):
         run = start_run(tmp_path, config, link_url(port), notify)
         try:
             code = run.wait(40)
@@ -142,7 +143,7 @@ def test_a_bench_without_a_sensor_starts_with_ready_when_link(tmp_path: Path) ->
     """With ready_when = 'link' READY follows the autopilot link without any LIDAR, and the watchdog pings on."""
     config = write_config(tmp_path, NO_SENSOR, ready_when="link")
     port = new_port()
-    with notify_socket() as notify, sim_autopilot(port):
+    with NotifyListener() as notify, sim_autopilot(port):
         run = start_run(tmp_path, config, link_url(port), notify, watchdog_usec=1_000_000)
         try:
             t_ready, message = notify.wait_for("READY=1", 30.0)
