@@ -514,6 +514,11 @@ class DecisionTask:
                 self._pending_try_t = time.monotonic()
             # Strategic: the SGA route replaces the NN detour if nothing changed meanwhile.
             sga = await worker_job if worker_job is not None else None
+            if sga is not None and self.remaining != remaining:
+                # TPs were reached while it ran (a slow or retried replan): its route would fly back
+                # to them, and its items no longer line up with the mission in force. NN stays.
+                self.events.emit("replan_discarded", epoch=epoch, current=self.epoch, error="TPs reached meanwhile")
+                sga = None
             if sga is not None and epoch == self.epoch:
                 sga_plan = RoutePlan(epoch, "sga", tuple(self._with_frame(sga, takeoff=False)))
                 current = self.vehicle.state.mission_current or 1

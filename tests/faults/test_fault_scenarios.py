@@ -152,7 +152,8 @@ async def test_lidar_spikes_do_not_beat_the_debounce(tmp_path):
 @pytest.mark.parametrize("name", ["worker_kill", "worker_hang"])
 async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tmp_path, name):
     """A killed or hung SGA worker leaves the NN route in force; it is restarted, and the same
-    situation's replan, asked again of the new worker, replaces the NN detour."""
+    situation's replan, asked again of the new worker, replaces the NN detour (unless TPs were
+    reached meanwhile: then its stale route is discarded and the NN route flies on)."""
     summary, h = await fly(name, tmp_path)
     flown_ok(summary)
     failed = h.of_kind("worker_failed")
@@ -162,10 +163,14 @@ async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tm
     k = kinds(h)
     nn = next(e for e in h.of_kind("nn_active") if e["epoch"] == epoch)
     retried = next(e for e in h.of_kind("replan_requested") if (e["epoch"], e["attempt"]) == (epoch, 2))
-    sga = next(e for e in h.of_kind("sga_active") if e["epoch"] == epoch)
-    assert h.events.index(nn) < h.events.index(sga)  # the NN route flew meanwhile
-    assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(sga)
-    assert "replan" in k[h.events.index(retried):h.events.index(sga)]
+    stale = [e for e in h.of_kind("replan_discarded") if e["epoch"] == epoch]
+    outcome = next(e for e in h.of_kind("sga_active") + stale if e["epoch"] == epoch)
+    assert h.events.index(nn) < h.events.index(outcome)  # the NN route flew meanwhile
+    assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(outcome)
+    assert "replan" in k[h.events.index(retried):h.events.index(outcome)]
+    if stale:
+        assert "TPs reached meanwhile" == stale[0]["error"]
+        assert epoch not in [e["epoch"] for e in h.of_kind("sga_active")]
 
 
 # ---------------------------------------------------------------------------- uploads
