@@ -23,3 +23,14 @@ def _default_logging():
     structlog.reset_defaults()
     yield
     structlog.reset_defaults()
+
+
+@pytest.fixture(scope="session")
+def sitl_binary() -> Path:
+    """The ArduPlane SITL binary (PATHGUARD_SITL_BIN or ../shared/sitl/arduplane); skips with the reason if none."""
+    from pathguard.sim.sitl import find_sitl_binary
+
+    binary, why = find_sitl_binary()
+    if binary is None:
+        pytest.skip(why)
+    return binary

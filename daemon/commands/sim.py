@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fly against this external autopilot instead of the built-in one, e.g. "
                         "udpin://127.0.0.1:14550 (ArduPlane SITL with --serial0 udpclient:127.0.0.1:14550) or "
                         "tcpout://127.0.0.1:5760; the scenario's TPs and obstacles are placed at its Home")
+    p.add_argument("--autopilot-aircraft", action="store_true",
+                   help="with --autopilot: fly the autopilot's own aircraft parameters (e.g. SITL's plane.parm, "
+                        "22 m/s) instead of setting the scenario's [vehicle] on it")
     p.add_argument("--speedup", type=float, default=None, metavar="K",
                    help="simulated time runs K times faster than wall time (default 10; with --autopilot, 1: "
                         "give the autopilot's own speedup, e.g. SITL's --speedup)")
@@ -38,7 +41,7 @@ async def _fly(args: argparse.Namespace, out: Path) -> dict:
 
     cfg = common.config_from(args)
     async with SimFlight(args.scenario, out_dir=out, speedup=args.speedup, config=cfg, seed=args.seed,
-                         autopilot_url=args.autopilot) as flight:
+                         autopilot_url=args.autopilot, scenario_aircraft=not args.autopilot_aircraft) as flight:
         progress = asyncio.create_task(_progress(flight)) if not args.json else None
         try:
             await flight.finished(args.timeout)

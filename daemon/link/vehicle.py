@@ -484,12 +484,13 @@ class Vehicle:
             values.update(roll_deg=att.roll_deg, pitch_deg=att.pitch_deg, yaw_deg=att.yaw_deg)
         if vel is not None:
             values["groundspeed_m_s"] = math.hypot(vel.north_m_s, vel.east_m_s)
+        # Heading from ATTITUDE's yaw (float radians); VFR_HUD's is whole degrees, 0.5 deg is ~2 m at 200 m.
+        if att is not None and math.isfinite(att.yaw_deg):
+            values["heading_deg"] = att.yaw_deg % 360.0
         if fw is not None:
             values["airspeed_m_s"] = fw.airspeed_m_s
-            if math.isfinite(fw.heading_deg):
+            if "heading_deg" not in values and math.isfinite(fw.heading_deg):
                 values["heading_deg"] = fw.heading_deg
-        if "heading_deg" not in values and att is not None and math.isfinite(att.yaw_deg):
-            values["heading_deg"] = att.yaw_deg % 360.0
         link_age = self._wire.heartbeat_age_s() if self._wire else math.inf
         state = replace(self._state, t_monotonic=now, home=home or self._state.home,
                         custom_mode=hb.custom_mode if hb is not None else None,
@@ -650,6 +651,31 @@ class Vehicle:
                 return await asyncio.wait_for(asyncio.shield(fut), timeout_s / 2)
             except TimeoutError:
                 continue
+        self._param_waiters.pop(name, None)
+        return None
+
+    async def set_param(self, name: str, value: float, timeout_s: float = 1.5) -> float | None:
+        """PARAM_SET, then the value the autopilot reports back (None: it did not answer, e.g. no such name).
+
+        ArduPilot answers a PARAM_SET with PARAM_VALUE; a name it does not know gets no answer. The value
+        read back may differ from the one asked for (rounded to the parameter's type, or clamped).
+        """
+        assert self._wire is not None and self._loop is not None
+        sysid = self._wire.autopilot_system_id or 1
+        for _ in range(2):
+            fut = self._loop.create_future()
+            self._param_waiters[name] = fut
+            self._wire.send(mavlink.MAVLink_param_set_message(sysid, 1, name.encode(), float(value),
+                                                              mavlink.MAV_PARAM_TYPE_REAL32))
+            try:
+                got = await asyncio.wait_for(asyncio.shield(fut), timeout_s / 2)
+            except TimeoutError:
+                continue
+            if abs(got - value) <= 1e-3 * max(1.0, abs(value)):
+                return got
+            # An echo of the old value can cross our request on the wire: read once more to be sure.
+            again = await self.read_param(name, timeout_s / 2)
+            return again if again is not None else got
         self._param_waiters.pop(name, None)
         return None
 

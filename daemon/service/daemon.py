@@ -16,7 +16,7 @@ import gc
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,7 +76,8 @@ class MissionTargets:
 class Daemon:
     def __init__(self, cfg: Config, *, targets: MissionTargets, driver: Any, events: EventLog,
                  url: str | None = None, reading_clock: Callable[[], float] = time.monotonic,
-                 speedup: float = 1.0, autostart: bool = True, status: Callable[[str], None] | None = None) -> None:
+                 speedup: float = 1.0, autostart: bool = True, status: Callable[[str], None] | None = None,
+                 prepare: Callable[[Vehicle], Awaitable[None]] | None = None) -> None:
         self.cfg = cfg
         self.targets = targets
         self.driver = driver
@@ -86,6 +87,7 @@ class Daemon:
         self.speedup = speedup
         self.autostart = autostart
         self.status = status or (lambda text: None)
+        self.prepare = prepare  # runs once the autopilot is ready, before the mission (e.g. a scenario's aircraft)
         self.vehicle: Vehicle | None = None
         self.worker: PlannerWorker | None = None
         self.reader: SweepReader | None = None
@@ -121,6 +123,9 @@ class Daemon:
                                  vehicle=vehicle.identity.vehicle, firmware=vehicle.identity.firmware)
                 self.status("waiting for position and home")
                 await vehicle.wait_ready()
+                if self.prepare is not None:
+                    self.status("preparing the autopilot")
+                    await self.prepare(vehicle)
                 await self._fly(vehicle, worker, stop)
             finally:
                 if self.decision is not None:

@@ -96,7 +96,7 @@ class SimFlight:
 
     def __init__(self, scenario: str | Path | Scenario, *, out_dir: str | Path | None = None, speedup: float = 10.0,
                  config: Config | None = None, seed: int = 0, warmup_s: float = 2.0,
-                 autopilot_url: str | None = None) -> None:
+                 autopilot_url: str | None = None, scenario_aircraft: bool = True) -> None:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.out_dir = Path(out_dir) if out_dir else None
         self.speedup = speedup
@@ -120,6 +120,9 @@ class SimFlight:
         self.world = self.scenario.make_world()
         # An external autopilot (SITL) flies wherever its Home is: the scenario is placed there.
         self.autopilot_url = autopilot_url
+        # Against an external autopilot: fly the scenario's [vehicle] (True) or the autopilot's own aircraft.
+        self.scenario_aircraft = scenario_aircraft
+        self.autopilot_setup: dict[str, Any] | None = None
         if autopilot_url:
             self.world = HomeWorld(self.scenario, self._autopilot_home)
         self.status_text = ""
@@ -166,7 +169,8 @@ class SimFlight:
         self.lidar = SimLidar(self.world, pose, cfg.lidar, rate_hz=spec.rate_hz, noise_m=spec.noise_m,
                               dropout_p=spec.dropout_p, seed=self.seed, clock=self.now_s, max_range_m=spec.max_range_m)
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
-                             reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status)
+                             reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status,
+                             prepare=self._prepare_autopilot)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
                        asyncio.create_task(self._inject_faults(), name="faults")]
@@ -175,6 +179,14 @@ class SimFlight:
             # Their hooks live in the built-in autopilot: an external one is flown as it is.
             self.events.emit("faults_skipped", kinds=skipped, reason="external autopilot")
         return self
+
+    async def _prepare_autopilot(self, vehicle: Any) -> None:
+        """The scenario's aircraft and wind on the external autopilot, read back, and the heading checked."""
+        from pathguard.sim.autopilot_setup import apply_scenario
+
+        report = await apply_scenario(vehicle, self.scenario, aircraft=self.scenario_aircraft)
+        self.autopilot_setup = report.summary()
+        self.events.emit("autopilot_setup", **self.autopilot_setup)
 
     def now_s(self) -> float:
         """Simulated time: the built-in autopilot's clock, or wall time x speedup against an external one."""
@@ -367,6 +379,7 @@ class SimFlight:
             "speedup": self.speedup,
             "wall_time_s": round(time.monotonic() - self._wall0, 1),
             "autopilot": self.autopilot_url or "built-in",
+            **({"autopilot_setup": self.autopilot_setup} if self.autopilot_url else {}),
         }
 
     def write_report(self, out_dir: str | Path | None = None) -> dict[str, Any]:

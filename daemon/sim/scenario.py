@@ -161,6 +161,10 @@ class WindSpec:
                                                        min=0.0, max=360.0))
     turbulence_m_s: float = field(default=0.0, metadata=meta("gust standard deviation", min=0.0, max=20.0))
 
+    def sitl_params(self) -> dict[str, float]:
+        """The same wind for ArduPilot's SITL (SIM_WIND_DIR is where it blows from, like ``from_deg``)."""
+        return {"SIM_WIND_SPD": self.speed_m_s, "SIM_WIND_DIR": self.from_deg, "SIM_WIND_TURB": self.turbulence_m_s}
+
     def make(self, seed: int = 0) -> Wind:
         to = math.radians(self.from_deg + 180.0)
         return Wind(self.speed_m_s * math.sin(to), self.speed_m_s * math.cos(to), self.turbulence_m_s, seed)

@@ -10,10 +10,17 @@ test await what happens::
         assert await h.finished()
         assert h.summary()["completed"]
 
+``ArduPlaneSitl`` runs ArduPilot's own ArduPlane SITL as a managed process (its own directory,
+instance and ports, fresh parameters, a Home and heading, a speedup; always ended by pid)::
+
+    async with ArduPlaneSitl.for_scenario(load_scenario("figure6"), speedup=5) as sitl:
+        async with SimHarness("figure6", speedup=5, autopilot_url=sitl.url) as h: ...
+
 ``NotifyListener`` is systemd's end of ``$NOTIFY_SOCKET`` for tests of ``pathguard run``.
 """
 
+from pathguard.sim.sitl import ArduPlaneSitl, SitlError, find_sitl_binary
 from pathguard.testing.harness import SimHarness
 from pathguard.testing.notify import NotifyListener
 
-__all__ = ["NotifyListener", "SimHarness"]
+__all__ = ["ArduPlaneSitl", "NotifyListener", "SimHarness", "SitlError", "find_sitl_binary"]

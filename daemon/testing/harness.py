@@ -15,12 +15,15 @@ class SimHarness:
     """``async with SimHarness(scenario, speedup=K) as h``; ``await h.wait_for(kind)``, ``h.summary()``.
 
     ``scenario`` is a path, a shipped name ("figure6") or a ``Scenario``; ``out_dir``, when given,
-    receives events.jsonl, and ``write_report()`` adds summary.json and route.png.
+    receives events.jsonl, and ``write_report()`` adds summary.json and route.png. With
+    ``autopilot_url`` (e.g. an ``ArduPlaneSitl``'s ``url``) that autopilot flies instead of the built-in one.
     """
 
     def __init__(self, scenario: str | Path | Scenario, *, speedup: float = 25.0, out_dir: str | Path | None = None,
-                 config: Config | None = None, seed: int = 0) -> None:
-        self.flight = SimFlight(scenario, out_dir=out_dir, speedup=speedup, config=config, seed=seed)
+                 config: Config | None = None, seed: int = 0, autopilot_url: str | None = None,
+                 scenario_aircraft: bool = True) -> None:
+        self.flight = SimFlight(scenario, out_dir=out_dir, speedup=speedup, config=config, seed=seed,
+                                autopilot_url=autopilot_url, scenario_aircraft=scenario_aircraft)
 
     async def __aenter__(self) -> SimHarness:
         await self.flight.__aenter__()

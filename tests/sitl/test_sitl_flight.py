@@ -2,21 +2,18 @@
 
 In CI the built-in simulator stands in for ArduPlane SITL: `pathguard sim-vehicle` runs alone
 (no obstacles; its Home moved far from the scenario's, so placement at the autopilot's Home is
-exercised), and the flight must match `pathguard sim` on the same scenario. With
-PATHGUARD_SITL_URL set, the same scenario flies against real SITL (marker ``sitl``).
+exercised), and the flight must match `pathguard sim` on the same scenario. Real ArduPlane SITL
+flies the scenarios in test_scenarios_on_sitl.py.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
-import os
 import socket
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 from pathguard.drivers.home_world import place_scenario
 from pathguard.link.state import Home, PlaneMode
@@ -28,8 +25,6 @@ from pathguard.sim.scenario import load_scenario
 SPEEDUP = 20.0
 CLEARANCE_TOLERANCE_M = 2.0  # seen: built-in 2.7-3.0 m, external 1.7-3.7 m (closed-loop timing differs)
 DISTANCE_TOLERANCE = 0.03
-SITL_URL = os.environ.get("PATHGUARD_SITL_URL", "")
-SITL_SPEEDUP = float(os.environ.get("PATHGUARD_SITL_SPEEDUP", "1"))
 PATHGUARD = [sys.executable, "-m", "pathguard"]
 AWAY_HOME = ("47.397742", "8.545594", "488.0")  # Zurich, not the scenario's CMAC Home
 
@@ -95,19 +90,6 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     for name in ("route.png", "events.jsonl", "summary.json"):
         assert (ext / name).stat().st_size > 0
     assert external == json.loads((ext / "summary.json").read_text())
-
-
-@pytest.mark.sitl
-def test_figure6_against_arduplane_sitl(tmp_path):
-    """Against real ArduPlane SITL, figure6 is flown with a reroute at the tower, every TP visited, no collision."""
-    if not SITL_URL:
-        pytest.skip("set PATHGUARD_SITL_URL (e.g. udpin://127.0.0.1:14550) to fly against ArduPlane SITL")
-    summary = fly(tmp_path, "--autopilot", SITL_URL, "--speedup", str(SITL_SPEEDUP), timeout_s=1800.0)
-    assert summary["completed"], (tmp_path / "stderr.log").read_text()[-2000:]
-    assert 0 == summary["collisions"]
-    assert summary["tps_planned"] == len(summary["tps_visited"])
-    assert summary["reroutes"] >= 1
-    assert "TP11" == events(tmp_path, "reroute")[0]["next_tp"]
 
 
 def test_narration_names_what_the_daemon_does():
