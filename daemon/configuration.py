@@ -67,8 +67,12 @@ class MissionConfig:
         "start the uploaded mission with NAV_TAKEOFF (a mission flown from the ground)"))
     acceptance_radius_m: float = field(default=15.0, metadata=meta(
         "waypoint acceptance radius (NAV_WAYPOINT param 2)", min=1.0, max=500.0))
+    start_at_home: bool = field(default=True, metadata=meta(
+        "after the takeoff, fly over Home first, so the tour's first leg starts at Home as planned (ArduPlane's "
+        "NAV_TAKEOFF ends 150-200 m out along the takeoff heading, then goes direct to the next item)"))
     return_home: Literal["rtl", "waypoint"] = field(default="rtl", metadata=meta(
-        "end the mission with NAV_RETURN_TO_LAUNCH ('rtl') or a final waypoint at Home"))
+        "end the mission with a waypoint over Home then NAV_RETURN_TO_LAUNCH ('rtl'), or a final waypoint at "
+        "Home only"))
 
 
 @dataclass(frozen=True)
@@ -105,10 +109,13 @@ class LidarConfig:
         "readings per second over all five directions", min=1.0, max=10000.0))
     max_range_m: float = field(default=40.0, metadata=meta(
         "longest range the sensor reports (LIDAR-Lite v3: 40 m)", min=1.0, max=500.0))
-    block_mode: Literal["range", "ttc"] = field(default="range", metadata=meta(
-        "blocked when range < block_range_m ('range') or time to collision < block_ttc_s ('ttc')"))
+    block_mode: Literal["turn", "range", "ttc"] = field(default="turn", metadata=meta(
+        "head blocked when closer than a turn at the current groundspeed and the autopilot's bank limit needs "
+        "to pass by avoidance.safety_radius_m ('turn', never below block_range_m), or when range < "
+        "block_range_m ('range'), or time to collision < block_ttc_s ('ttc')"))
     block_range_m: float = field(default=20.0, metadata=meta(
-        "a direction is blocked below this range (paper: 20 m = 2 s at 10 m/s)", min=0.5))
+        "a direction is blocked below this range (paper: 20 m = 2 s at 10 m/s); in 'turn' mode the least "
+        "block range", min=0.5))
     block_ttc_s: float = field(default=2.0, metadata=meta(
         "time-to-collision threshold when block_mode = 'ttc'", min=0.1))
     clear_hysteresis_m: float = field(default=3.0, metadata=meta(

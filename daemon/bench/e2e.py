@@ -25,11 +25,17 @@ HELP = "end-to-end avoidance latency (reading -> command, NN accepted, SGA activ
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles")
 TARGETS_MS = {"reading_to_command": 5.0, "reading_to_nn_accepted": 100.0, "reading_to_sga_active": 1000.0,
               "loop_lag": 2.0}
+# On real ArduPlane a mission item costs one 50 Hz loop each way: the reroute's upload and read-back dominate.
+SITL_TARGETS_MS = {"reading_to_command": 5.0, "reading_to_nn_accepted": 300.0, "reading_to_sga_active": 1500.0,
+                   "loop_lag": 2.0}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=3, help="flights per scenario (default 3)")
-    p.add_argument("--speedup", type=float, default=10.0, help="simulator speedup (default 10)")
+    p.add_argument("--speedup", type=float, default=None, help="simulator speedup (default 10; with --sitl 1)")
+    p.add_argument("--sitl", nargs="?", const="", default=None, metavar="PATH",
+                   help="fly against real ArduPlane SITL (PATH, else $PATHGUARD_SITL_BIN or ../shared/sitl/arduplane) "
+                        "started for each flight at the scenario's Home, heading and aircraft")
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="NAME")
     p.add_argument("--quick", action="store_true", help="one flight of left_turn (a smoke run)")
     p.add_argument("--in-process", action="store_true",
@@ -38,8 +44,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 @contextlib.contextmanager
-def _vehicle_process(name: str, speedup: float, seed: int, in_process: bool):
-    """The simulated autopilot: ``pathguard sim-vehicle`` in its own process (or None: in-process)."""
+def _vehicle_process(name: str, speedup: float, seed: int, in_process: bool, sitl: str | None = None):
+    """The simulated autopilot: ``pathguard sim-vehicle`` in its own process (or None: in-process), or
+    ArduPlane SITL when ``sitl`` is given ("" for the default binary)."""
+    if sitl is not None:
+        from pathguard.sim.scenario import load_scenario
+        from pathguard.sim.sitl import ArduPlaneSitl
+
+        with ArduPlaneSitl.for_scenario(load_scenario(name), binary=sitl or None, speedup=speedup) as proc:
+            yield proc.url
+        return
     if in_process:
         yield None
         return
@@ -61,7 +75,8 @@ def _vehicle_process(name: str, speedup: float, seed: int, in_process: bool):
             proc.kill()
 
 
-async def _one(name: str, speedup: float, seed: int, in_process: bool = False) -> dict[str, Any]:
+async def _one(name: str, speedup: float, seed: int, in_process: bool = False,
+               sitl: str | None = None) -> dict[str, Any]:
     from pathguard.service.loop_lag import LoopLagMonitor
     from pathguard.service.sim_flight import SimFlight
 
@@ -69,7 +84,7 @@ async def _one(name: str, speedup: float, seed: int, in_process: bool = False) -
     lag_task = asyncio.create_task(monitor.run())
     t0 = time.monotonic()
     try:
-        with _vehicle_process(name, speedup, seed, in_process) as url:
+        with _vehicle_process(name, speedup, seed, in_process, sitl) as url:
             flight = SimFlight(name, speedup=speedup, seed=seed, autopilot_url=url)
             async with flight:
                 completed = await flight.finished()
@@ -94,25 +109,30 @@ def main(args: argparse.Namespace) -> int:
     common.config_from(args)
     names = ["left_turn"] if args.quick else args.scenarios
     repeats = 1 if args.quick else args.repeats
+    if args.speedup is None:
+        args.speedup = 1.0 if args.sitl is not None else 10.0
+    targets = SITL_TARGETS_MS if args.sitl is not None else TARGETS_MS
     runs = []
     for name in names:
         for seed in range(repeats):
-            runs.append(asyncio.run(_one(name, args.speedup, seed, args.in_process)))
+            runs.append(asyncio.run(_one(name, args.speedup, seed, args.in_process, args.sitl)))
     pooled = {key: [x for r in runs for x in r[f"_{key}"]] for key in ("reflex", "nn", "sga", "lag", "lag_replan")}
     latency = {"reading_to_command": percentiles_ms(pooled["reflex"]),
                "reading_to_nn_accepted": percentiles_ms(pooled["nn"]),
                "reading_to_sga_active": percentiles_ms(pooled["sga"])}
     lag = {"all": percentiles_ms(pooled["lag"]), "while_replanning": percentiles_ms(pooled["lag_replan"])}
     met = {key: latency[key]["p99"] is not None and latency[key]["p99"] <= limit
-           for key, limit in TARGETS_MS.items() if key in latency}
-    met["loop_lag"] = lag["while_replanning"]["p99"] is not None and lag["while_replanning"]["p99"] <= 2.0
+           for key, limit in targets.items() if key in latency}
+    lag_p99 = lag["while_replanning"]["p99"]
+    met["loop_lag"] = lag_p99 is not None and lag_p99 <= targets["loop_lag"]
     result = {
         "benchmark": "e2e", "speedup": args.speedup, "repeats": repeats,
-        "autopilot": "thread of this process" if args.in_process else "pathguard sim-vehicle process",
+        "autopilot": "ArduPlane SITL" if args.sitl is not None else (
+            "thread of this process" if args.in_process else "pathguard sim-vehicle process"),
         "runs": [{k: v for k, v in r.items() if not k.startswith("_")} for r in runs],
         "completed": sum(r["completed"] for r in runs), "flights": len(runs),
         "median_wall_s": statistics.median(r["wall_s"] for r in runs),
-        "latency_ms": latency, "loop_lag_ms": lag, "targets_ms": TARGETS_MS, "targets_met": met,
+        "latency_ms": latency, "loop_lag_ms": lag, "targets_ms": targets, "targets_met": met,
     }
     if args.json:
         common.print_json(result)

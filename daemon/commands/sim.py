@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fly against this external autopilot instead of the built-in one, e.g. "
                         "udpin://127.0.0.1:14550 (ArduPlane SITL with --serial0 udpclient:127.0.0.1:14550) or "
                         "tcpout://127.0.0.1:5760; the scenario's TPs and obstacles are placed at its Home")
+    p.add_argument("--sitl", nargs="?", const="", default=None, metavar="PATH",
+                   help="start ArduPlane SITL (PATH, else $PATHGUARD_SITL_BIN or ../shared/sitl/arduplane) at the "
+                        "scenario's Home and takeoff heading, fly against it, and end it afterwards")
     p.add_argument("--autopilot-aircraft", action="store_true",
                    help="with --autopilot: fly the autopilot's own aircraft parameters (e.g. SITL's plane.parm, "
                         "22 m/s) instead of setting the scenario's [vehicle] on it")
@@ -37,11 +40,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 async def _fly(args: argparse.Namespace, out: Path) -> dict:
+    if args.sitl is None:
+        return await _fly_against(args, out, args.autopilot)
+    from pathguard.sim.scenario import load_scenario
+    from pathguard.sim.sitl import ArduPlaneSitl
+
+    scenario = load_scenario(args.scenario)
+    sitl = ArduPlaneSitl.for_scenario(scenario, binary=args.sitl or None, speedup=args.speedup,
+                                      vehicle=not args.autopilot_aircraft)
+    async with sitl:
+        if not args.json:
+            common.say(f"ArduPlane SITL running (pid {sitl.pid}, speedup {args.speedup:g}) on {sitl.url}")
+        return await _fly_against(args, out, sitl.url)
+
+
+async def _fly_against(args: argparse.Namespace, out: Path, autopilot: str | None) -> dict:
     from pathguard.service.sim_flight import SimFlight
 
     cfg = common.config_from(args)
     async with SimFlight(args.scenario, out_dir=out, speedup=args.speedup, config=cfg, seed=args.seed,
-                         autopilot_url=args.autopilot, scenario_aircraft=not args.autopilot_aircraft) as flight:
+                         autopilot_url=autopilot, scenario_aircraft=not args.autopilot_aircraft) as flight:
         progress = asyncio.create_task(_progress(flight)) if not args.json else None
         try:
             await flight.finished(args.timeout)
@@ -80,8 +98,16 @@ def main(args: argparse.Namespace) -> int:
         from pathguard.link.transport import parse_url
 
         parse_url(args.autopilot, "--autopilot")  # a bad URL is exit 2 too
+    if args.sitl is not None:
+        from pathguard.errors import InputError
+        from pathguard.sim.sitl import find_sitl_binary
+
+        if args.autopilot:
+            raise InputError("--sitl", "", "give either --sitl or --autopilot, not both")
+        if not args.sitl and find_sitl_binary()[0] is None:
+            raise InputError("--sitl", "", find_sitl_binary()[1])
     if args.speedup is None:
-        args.speedup = 1.0 if args.autopilot else 10.0
+        args.speedup = 1.0 if args.autopilot or args.sitl is not None else 10.0
     if args.speedup <= 0:
         from pathguard.errors import InputError
 

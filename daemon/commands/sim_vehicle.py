@@ -25,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", metavar="S", type=float, default=2.0,
                    help="seconds before GPS/home are ready and arming is allowed (default 2)")
     p.add_argument("--seed", metavar="N", type=int, default=0, help="random seed (turbulence)")
+    p.add_argument("--item-pacing-ms", metavar="MS", type=float, default=None,
+                   help="simulated ms between mission-protocol answers (default 20: ArduPlane's 50 Hz loop; 0 = none)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -46,8 +48,9 @@ def main(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    pacing = {} if args.item_pacing_ms is None else {"item_pacing_s": max(0.0, args.item_pacing_ms) / 1000.0}
     sim = SimAutopilot(args.mavlink, scenario=scenario, speedup=args.speedup, sysid=args.sysid,
-                       warmup_s=args.warmup, seed=args.seed)
+                       warmup_s=args.warmup, seed=args.seed, **pacing)
     try:
         sim.start()
     except OSError as exc:

@@ -55,6 +55,10 @@ async def _run(args: argparse.Namespace, cfg: Config) -> int:
 
     mission, algorithm, tp_order, plan_ms = _plan(args, cfg)
     route = [(mission.tps[i].lat_deg, mission.tps[i].lon_deg) for i in tp_order]
+    if cfg.mission.takeoff and cfg.mission.start_at_home:
+        route.insert(0, (mission.home.lat_deg, mission.home.lon_deg))  # the tour starts at Home, as the daemon flies it
+    if cfg.mission.return_home == "rtl":
+        route.append((mission.home.lat_deg, mission.home.lon_deg))  # the last leg tracked to Home, then RTL
     items = build_mission_items(route, cfg.mission, home=(mission.home.lat_deg, mission.home.lon_deg))
     autopilot = dataclasses.replace(cfg.autopilot, url=args.connect) if args.connect else cfg.autopilot
     t0 = time.perf_counter()

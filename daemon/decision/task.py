@@ -133,7 +133,8 @@ class DecisionTask:
         self.uploads: dict[str, int] = {}  # upload outcomes, counted
         self.upload_retries = 0
         self._unhealthy_since: tuple[float, float] | None = None  # (reading clock, wall) it went unhealthy
-        self._pending: tuple[RoutePlan, int] | None = None  # a reroute plan still to upload: (plan, resume seq)
+        # A reroute plan still to upload: (plan, the item to resume AUTO at, or None: its head flies already).
+        self._pending: tuple[RoutePlan, int | None] | None = None
         self._pending_try_t = 0.0
         self._progress: tuple[int, int] | None = None  # (id of the plan in force, mission_current) last seen
         self._link_ok_seen: bool | None = None
@@ -141,6 +142,7 @@ class DecisionTask:
         self._reboots_seen = 0
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
         self._auto_seq: int | None = None  # the last mission item seen current in AUTO
+        self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
 
     # ------------------------------------------------------------------ geometry helpers
     @property
@@ -167,13 +169,20 @@ class DecisionTask:
     def _legs_to_items(self, legs: list[Leg], *, takeoff: bool):
         mission_cfg = replace(self.cfg.mission, takeoff=takeoff)
         route = [(leg.xy[0], leg.xy[1], leg.alt_m if leg.alt_m is not None else self.cfg.mission.cruise_alt_m)
-                 for leg in legs if leg.role in ("tp", "temp", "detour")]
+                 for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
         return build_mission_items(route, mission_cfg, self.vehicle.frame)
 
     def _with_frame(self, legs: list[Leg], *, takeoff: bool) -> list[Leg]:
-        """The legs as they map onto mission seq 1..N: a takeoff first, the return last."""
+        """The legs as they map onto mission seq 1..N: a takeoff first (then over Home, when the tour is
+        to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
+        (a waypoint over Home, then NAV_RETURN_TO_LAUNCH)."""
         head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
-        return [*head, *legs, Leg("return", (0.0, 0.0))]
+        if takeoff and self.cfg.mission.start_at_home:
+            head.append(Leg("home", (0.0, 0.0)))
+        # Before the RTL, a waypoint over Home: ArduPlane tracks that leg's line (RTL flies direct from
+        # wherever the turn at the last TP ends, 15-20 m off the planned line).
+        tail = [Leg("home", (0.0, 0.0))] if self.cfg.mission.return_home == "rtl" else []
+        return [*head, *legs, *tail, Leg("return", (0.0, 0.0))]
 
     # ------------------------------------------------------------------ start-up
     async def start_mission(self) -> None:
@@ -337,7 +346,11 @@ class DecisionTask:
             self.standing_down = False
             self.events.emit("resume", reason="AUTO re-entered")
             return
-        end_of_mission_rtl = after == PlaneMode.RTL and not self.remaining
+        # NAV_RETURN_TO_LAUNCH switches ArduPlane to RTL: at our mission's last legs the RTL is the mission's.
+        plan = self.plan
+        self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
+            plan is not None and self._auto_seq is not None and self._auto_seq >= len(plan.legs) - 1))
+        end_of_mission_rtl = self._mission_rtl
         if (after in PILOT_MODES and after != self._commanded_mode and not end_of_mission_rtl
                 and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
             self.standing_down = True
@@ -347,9 +360,11 @@ class DecisionTask:
 
     # ------------------------------------------------------------------ reflex + tactical + strategic
     def _flying(self, s: VehicleState) -> bool:
+        # The mission's own RTL home (every TP visited) is still our flight: an obstacle on the way is avoided.
+        modes = (PlaneMode.AUTO, PlaneMode.GUIDED, PlaneMode.RTL) if self._mission_rtl else (
+            PlaneMode.AUTO, PlaneMode.GUIDED)
         return (not self.standing_down and self.plan is not None and s.armed and s.position_valid
-                and math.isfinite(s.e_m) and s.custom_mode in (PlaneMode.AUTO, PlaneMode.GUIDED)
-                and s.alt_rel_m > 5.0)
+                and math.isfinite(s.e_m) and s.custom_mode in modes and s.alt_rel_m > 5.0)
 
     def _localize(self, sweep: Any, s: VehicleState) -> set[int]:
         """Obstacle ids the blocked horizontal sectors see; bumps the epoch for each new one."""
@@ -498,37 +513,50 @@ class DecisionTask:
                 self.events.emit("reflex_failed", epoch=epoch, error=str(exc))
             self.events.emit("reroute", epoch=epoch, side=rr.side, next_tp=self.labels[remaining[rr.next_tp]]
                              if remaining else None, temporary=[[round(v, 1) for v in p] for p in rr.temporary_xy])
-            # Tactical: the NN route from the last temporary TP, uploaded and flown in AUTO.
-            nn_active = await self._activate(nn_plan)
+            # Tactical: the NN route's first legs (the detour and the TP it commits to, then Home), a
+            # short mission that ArduPlane takes in a few 50 Hz loops, verified and flown in AUTO; the
+            # whole route follows (the SGA one, or NN's if the worker has none) with the same first items.
+            head = self._head_plan(nn_plan)
+            nn_active = await self._activate(head)
             if epoch != self.epoch:  # a newer situation arrived during the upload: its flow flies, not this
                 self.events.emit("plan_discarded", source="nn", epoch=epoch, current=self.epoch)
                 return
             if nn_active:
                 await self.vehicle.resume_auto(1)
-                self._pending = None
+                self._pending = (nn_plan, None) if head is not nn_plan else None
                 self._commanded_mode = PlaneMode.AUTO
                 self.latency.nn.append(time.monotonic() - t_reading)
-                self.events.emit("nn_active", epoch=epoch, ms=round((time.monotonic() - t_reading) * 1000, 1))
+                self.events.emit("nn_active", epoch=epoch, ms=round((time.monotonic() - t_reading) * 1000, 1),
+                                 items=len(head.legs) + 1)
             else:
                 # The reflex keeps the aircraft on its GUIDED detour; AUTO waits for a verified mission.
                 self._pending_try_t = time.monotonic()
-            # Strategic: the SGA route replaces the NN detour if nothing changed meanwhile.
-            sga = await worker_job if worker_job is not None else None
+            # Strategic: the SGA route replaces the NN detour if nothing changed meanwhile. A worker slower
+            # than its deadline does not keep the short head mission flying: the whole NN route goes first.
+            sga = None
+            if worker_job is not None:
+                wait_s = self.cfg.planner.deadline_s + self.cfg.planner.worker_margin_s
+                done, _ = await asyncio.wait({worker_job}, timeout=wait_s)
+                if not done and nn_active and self.plan is head and head is not nn_plan and epoch == self.epoch:
+                    await self._extend(nn_plan)
+                sga = await worker_job
             if sga is not None and self.remaining != remaining:
                 # TPs were reached while it ran (a slow or retried replan): its route would fly back
                 # to them, and its items no longer line up with the mission in force. NN stays.
                 self.events.emit("replan_discarded", epoch=epoch, current=self.epoch, error="TPs reached meanwhile")
                 sga = None
+            if sga is None and nn_active and self.plan is head and head is not nn_plan and epoch == self.epoch:
+                await self._extend(nn_plan)
             if sga is not None and epoch == self.epoch:
                 sga_plan = RoutePlan(epoch, "sga", tuple(self._with_frame(sga, takeoff=False)))
                 current = self.vehicle.state.mission_current or 1
                 if await self._activate(sga_plan) and epoch != self.epoch:
                     self.events.emit("plan_discarded", source="sga", epoch=epoch, current=self.epoch)
                 elif self.plan is sga_plan:
+                    self._pending = None  # the whole NN route is not wanted any more
                     if nn_active:
                         await self.vehicle.set_current_item(min(max(1, current), len(sga_plan.legs)))
                     else:
-                        self._pending = None
                         await self.vehicle.resume_auto(1)
                         self._commanded_mode = PlaneMode.AUTO
                     self.replans += 1
@@ -539,6 +567,22 @@ class DecisionTask:
             for job in (reflex, worker_job):
                 if job is not None and not job.done():
                     job.cancel()
+
+    def _head_plan(self, plan: RoutePlan) -> RoutePlan:
+        """``plan`` up to and including its first TP, then Home: the legs that must fly first."""
+        first_tp = next((i for i, leg in enumerate(plan.legs) if leg.role == "tp"), None)
+        if first_tp is None:
+            return plan
+        return RoutePlan(plan.epoch, plan.source, tuple(self._with_frame(list(plan.legs[:first_tp + 1]),
+                                                                         takeoff=False)))
+
+    async def _extend(self, plan: RoutePlan) -> None:
+        """Replace the short head mission by the whole route it begins (same first items), keeping the
+        item being flown current."""
+        current = self.vehicle.state.mission_current or 1
+        if await self._activate(plan) and self.plan is plan:
+            self._pending = None
+            await self.vehicle.set_current_item(min(max(1, current), len(plan.legs)))
 
     def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
         """Points of the route after the detour: the NN's next TP first, the other TPs, Home last."""
@@ -687,6 +731,9 @@ class DecisionTask:
             self._pending = None
             return
         self.events.emit("upload_retry", source=plan.source, epoch=plan.epoch)
+        if seq is None:  # the head of this route flies already: the whole route, keeping the current item
+            await self._extend(plan)
+            return
         if await self._activate(plan) and self._pending is pending:
             self._pending = None
             await self.vehicle.resume_auto(seq)
@@ -751,7 +798,7 @@ class DecisionTask:
     async def _reupload_with_altitude(self, raise_m: float, source: str) -> None:
         plan = self.plan
         alt = self.cfg.mission.cruise_alt_m + raise_m
-        legs = [replace(leg, alt_m=alt) for leg in plan.legs if leg.role in ("tp", "temp", "detour")]
+        legs = [replace(leg, alt_m=alt) for leg in plan.legs if leg.role in ("home", "tp", "temp", "detour")]
         current = self.vehicle.state.mission_current or 1
         offset = 1 if plan.legs and plan.legs[0].role == "takeoff" else 0
         new = RoutePlan(plan.epoch, source, tuple(self._with_frame(legs, takeoff=False)))

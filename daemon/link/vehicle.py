@@ -26,6 +26,7 @@ from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError,
 from mavsdk.plugins.telemetry import Telemetry
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from pathguard.aircraft import Aircraft
 from pathguard.configuration import AutopilotConfig, MissionConfig
 from pathguard.geodesy import LocalFrame
 from pathguard.link import sdk as sdkutil
@@ -123,6 +124,7 @@ class Vehicle:
         self.endpoint = parse_url(self.url)
         self.identity: Identity | None = None
         self.rcmap = RcMap()
+        self.aircraft = Aircraft()  # read from the autopilot by read_aircraft()
         self.last_verified_mission: tuple[MissionItem, ...] | None = None
         self.mission_on_vehicle_verified = False
         self.statustexts: list[tuple[int, str]] = []
@@ -679,6 +681,28 @@ class Vehicle:
         self._param_waiters.pop(name, None)
         return None
 
+    async def read_aircraft(self) -> Aircraft:
+        """Bank limit and airspeeds from the autopilot (4.5+ names, else the older centi-unit ones);
+        what it does not answer keeps the value read before (or the default)."""
+        a = self.aircraft
+        bank = await self._param_either("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01)
+        cruise = await self._param_either("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", 0.01)
+        low = await self._param_either("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0)
+        high = await self._param_either("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0)
+        self.aircraft = Aircraft(bank_limit_deg=bank if bank and 0 < bank < 90 else a.bank_limit_deg,
+                                 airspeed_cruise_m_s=cruise if cruise and cruise > 0 else a.airspeed_cruise_m_s,
+                                 airspeed_min_m_s=low if low and low > 0 else a.airspeed_min_m_s,
+                                 airspeed_max_m_s=high if high and high > 0 else a.airspeed_max_m_s)
+        log.info("aircraft", **self.aircraft.__dict__)
+        return self.aircraft
+
+    async def _param_either(self, name: str, old_name: str, old_scale: float) -> float | None:
+        value = await self.read_param(name, 0.6)
+        if value is None:
+            old = await self.read_param(old_name, 0.6)
+            value = old * old_scale if old is not None else None
+        return value
+
     async def _read_link_params(self) -> None:
         """RCMAP_* for the override channels; MAV_GCS_SYSID (4.7) or SYSID_MYGCS to check our GCS id."""
         names = ("RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW")
@@ -790,6 +814,13 @@ class Vehicle:
         log.info("reposition", lat_deg=lat_deg, lon_deg=lon_deg, alt_rel_m=alt_rel_m, radius_m=radius,
                  ack_ms=round(rtt * 1000, 1))
         return rtt
+
+    async def change_speed(self, airspeed_m_s: float | None) -> None:
+        """MAV_CMD_DO_CHANGE_SPEED (airspeed): in AUTO and GUIDED only, inside [AIRSPEED_MIN, AIRSPEED_MAX];
+        ``None`` returns to AIRSPEED_CRUISE (-2). ArduPlane drops it on every mode change: send it again."""
+        speed = -2.0 if airspeed_m_s is None else float(airspeed_m_s)
+        await self._command_long(mavlink.MAV_CMD_DO_CHANGE_SPEED, 0.0, speed, -1.0)
+        log.info("change_speed", airspeed_m_s=airspeed_m_s)
 
     async def change_altitude(self, alt_rel_m: float) -> None:
         """In GUIDED: MAV_CMD_GUIDED_CHANGE_ALTITUDE; otherwise a GUIDED reposition here at that altitude."""

@@ -47,15 +47,18 @@ class SweepReader:
 
     ``attitude()`` gives height above ground and pitch/roll for the ground-return test (omitted:
     no ground filtering); ``airspeed()`` gives m/s for ``block_mode = 'ttc'`` (omitted or None:
-    the fixed ``block_range_m``). ``on_update(sweep)`` is called synchronously for every new
-    snapshot (for recording and latency measurement; keep it cheap).
+    the fixed ``block_range_m``); ``avoid_distance()`` gives the metres a turn needs now, for
+    ``block_mode = 'turn'`` (omitted or None: ``block_range_m``). ``on_update(sweep)`` is called
+    synchronously for every new snapshot (for recording and latency measurement; keep it cheap).
     """
 
     def __init__(self, config: LidarConfig, *, attitude: AttitudeSource | None = None,
                  airspeed: AirspeedSource | None = None, ground_sectors: tuple[str, ...] = ("down",),
                  on_update: Callable[[Sweep], None] | None = None,
+                 avoid_distance: Callable[[], float | None] | None = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.config = config
+        self.avoid_distance = avoid_distance
         self.attitude = attitude
         self.airspeed = airspeed
         self.ground_sectors = frozenset(ground_sectors)
@@ -104,6 +107,10 @@ class SweepReader:
 
     def threshold_m(self, sector: str) -> float:
         cfg = self.config
+        if cfg.block_mode == "turn" and sector == "head" and self.avoid_distance is not None:
+            distance = self._call(self.avoid_distance, "avoid_distance_error")
+            if distance is not None and math.isfinite(distance):
+                return max(cfg.block_range_m, distance)
         if cfg.block_mode == "ttc" and self.airspeed is not None:
             speed = self._call(self.airspeed, "airspeed_error")
             if speed is not None and math.isfinite(speed) and speed > 0:

@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from pathguard.aircraft import avoid_distance_m
 from pathguard.configuration import Config
+from pathguard.decision.speed_governor import SpeedGovernor
 from pathguard.decision.task import DecisionTask
 from pathguard.link import Vehicle
 from pathguard.logs import get_logger
@@ -92,6 +94,7 @@ class Daemon:
         self.worker: PlannerWorker | None = None
         self.reader: SweepReader | None = None
         self.decision: DecisionTask | None = None
+        self.speed: SpeedGovernor | None = None
         self.ready = asyncio.Event()
         self.failed: BaseException | None = None
 
@@ -100,6 +103,16 @@ class Daemon:
         if s is None or not math.isfinite(s.alt_rel_m):
             return None
         return Attitude(s.alt_rel_m, s.pitch_deg, s.roll_deg)
+
+    def _avoid_distance(self, speed_m_s: float | None = None) -> float | None:
+        """Metres ahead a turn needs now (groundspeed, the autopilot's bank limit) to pass by the safety radius."""
+        if speed_m_s is None:
+            s = self.vehicle.state if self.vehicle else None
+            if s is None or not math.isfinite(s.groundspeed_m_s):
+                return None
+            speed_m_s = s.groundspeed_m_s
+        bank = self.vehicle.aircraft.bank_limit_deg if self.vehicle else 45.0
+        return avoid_distance_m(speed_m_s, bank, self.cfg.avoidance.safety_radius_m)
 
     def _airspeed(self) -> float | None:
         s = self.vehicle.state if self.vehicle else None
@@ -126,6 +139,15 @@ class Daemon:
                 if self.prepare is not None:
                     self.status("preparing the autopilot")
                     await self.prepare(vehicle)
+                aircraft = await vehicle.read_aircraft()
+                self.events.emit("aircraft", **aircraft.__dict__, turn_radius_m=round(aircraft.turn_radius_m(
+                    aircraft.airspeed_cruise_m_s), 1), avoid_distance_m=round(self._avoid_distance(
+                        aircraft.airspeed_cruise_m_s), 1), max_range_m=cfg.lidar.max_range_m)
+                self.speed = SpeedGovernor(vehicle, cfg, self.events)
+                plan = self.speed.plan
+                (log.info if plan.protected else log.warning)("speed_plan", text=plan.describe())
+                self.events.emit("speed_plan", text=plan.describe(), allowed_m_s=round(plan.allowed_m_s, 1),
+                                 target_m_s=plan.target_m_s, protected=plan.protected)
                 await self._fly(vehicle, worker, stop)
             finally:
                 if self.decision is not None:
@@ -136,7 +158,7 @@ class Daemon:
         frame = vehicle.frame
         tps_xy = self.targets.local_xy(frame)
         self.reader = SweepReader(self.cfg.lidar, attitude=self._attitude, airspeed=self._airspeed,
-                                  clock=self.reading_clock)
+                                  avoid_distance=self._avoid_distance, clock=self.reading_clock)
         self.decision = DecisionTask(self.cfg, vehicle, self.reader, worker, self.events, tps_xy,
                                      list(self.targets.labels), reading_clock=self.reading_clock,
                                      speedup=self.speedup, autostart=self.autostart)
@@ -155,11 +177,13 @@ class Daemon:
             self.events.emit("ready", tps=len(tps_xy))
             deciding = tg.create_task(self.decision.run(), name="decision")
             health = tg.create_task(self._health(), name="health")
+            governing = tg.create_task(self.speed.run(), name="speed-governor")
             done = asyncio.create_task(self.decision.completed.wait())
             stopping = asyncio.create_task(stop.wait())
             await asyncio.wait({done, stopping, deciding}, return_when=asyncio.FIRST_COMPLETED)
-            for task in (done, stopping, deciding, health, forward, sensing, narrating):
+            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating):
                 task.cancel()
+        await self.speed.restore()
         self.events.emit("stopped", completed=self.decision.completed.is_set())
 
     async def _forward_distances(self, vehicle: Vehicle) -> None:

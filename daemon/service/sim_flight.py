@@ -108,6 +108,8 @@ class SimFlight:
         self.lidar: SimLidar | None = None
         self.events: EventLog | None = None
         self.track: list[tuple[float, float, float]] = []
+        # (simulated s, east, north, altitude, roll deg, groundspeed) as flown, for comparing flights
+        self.samples: list[tuple[float, float, float, float, float, float]] = []
         self.min_clearance_m = math.inf
         self.collisions = 0
         self._colliding = False  # inside an obstacle at the last sample: one collision, not one per sample
@@ -264,6 +266,7 @@ class SimFlight:
             if self._t_start_s is None:
                 self._t_start_s = t.sim_time_s
             here = np.array([t.e_m, t.n_m, t.alt_rel_m])
+            self.samples.append((t.sim_time_s, t.e_m, t.n_m, t.alt_rel_m, t.roll_deg, t.groundspeed_m_s))
             self._record(here, here[None, :])
             d = self.daemon.decision
             if d is not None and d.completed.is_set() and self._t_end_s is None:
@@ -301,6 +304,8 @@ class SimFlight:
             if self._t_start_s is None:
                 self._t_start_s = self.now_s()
             here = np.array([sample.e_m, sample.n_m, sample.alt_rel_m])
+            self.samples.append((self.now_s(), sample.e_m, sample.n_m, sample.alt_rel_m, sample.roll_deg,
+                                 sample.groundspeed_m_s))
             before = here if last is None else np.array([last.e_m, last.n_m, last.alt_rel_m])
             steps = max(1, int(np.ceil(np.linalg.norm(here - before))))
             self._record(here, before + np.linspace(0.0, 1.0, steps + 1)[:, None] * (here - before))

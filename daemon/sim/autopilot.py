@@ -40,6 +40,7 @@ from pathguard.logs import get_logger
 from pathguard.sim.flight import Wind
 from pathguard.sim.mission import GLOBAL_FRAMES, MissionItem
 from pathguard.sim.params import Params
+from pathguard.sim.scenario import VehicleSpec
 from pathguard.sim.transport import Peer, Transport
 from pathguard.sim.vehicle import NAV_MODES, SEV_CRITICAL, SEV_INFO, SEV_WARNING, Mode, Vehicle
 
@@ -53,6 +54,9 @@ HEARTBEAT_WALL_S = 1.0
 UPLOAD_TIMEOUT_S = 8.0  # MissionItemProtocol upload_timeout_ms
 REQUEST_RESEND_S = 1.0  # MissionItemProtocol wp_recv_timeout_ms
 DEFAULT_STREAM_HZ = 4.0
+# ArduPlane's main loop runs at 50 Hz (SCHED_LOOP_RATE) and answers one mission-protocol message per
+# loop: SITL's uploads take ~21 ms per item each way at speedup 1, scaling with its speedup.
+ITEM_PACING_S = 0.02
 FIRMWARE_VERSION = (4, 5, 7)
 AUTOPILOT_COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1
 
@@ -135,7 +139,8 @@ class SimAutopilot:
 
     def __init__(self, mavlink: str = "udpout:127.0.0.1:14550", *, scenario: Any = None, speedup: float = 1.0,
                  sysid: int = 1, warmup_s: float = 2.0, seed: int = 0,
-                 home: tuple[float, float, float] | None = None, prearm_s: float = 0.0) -> None:
+                 home: tuple[float, float, float] | None = None, prearm_s: float = 0.0,
+                 item_pacing_s: float = ITEM_PACING_S) -> None:
         if speedup <= 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         if isinstance(scenario, str | Path):
@@ -147,6 +152,8 @@ class SimAutopilot:
         self.sysid = sysid
         self.warmup_s = warmup_s
         self.prearm_s = prearm_s  # wall s after warm-up that arming is still refused (real SITL: ~15-20 s)
+        self.item_pacing_s = item_pacing_s  # simulated s between mission-protocol answers (ArduPlane: one loop)
+        self._deferred: list[tuple[float, Callable[[], None]]] = []  # (simulated time due, send)
         self.seed = seed
         if home is None:
             home = scenario.home.as_tuple() if scenario is not None else DEFAULT_HOME
@@ -294,13 +301,17 @@ class SimAutopilot:
 
     def _boot(self, first: bool, down_s: float = 0.0) -> None:
         now = time.monotonic()
+        self._deferred = []  # answers still due die with the old boot
         sc = self.scenario
         overrides = sc.vehicle.param_overrides() if sc is not None else {}
         params = Params({**overrides, "MAV_SYSID": self.sysid})
         if first:
             wind = sc.wind.make(self.seed) if sc is not None else Wind(seed=self.seed)
             heading = sc.initial_heading_deg() if sc is not None else 0.0
-            self._vehicle = Vehicle(self.frame, params, wind, heading)
+            airframe = sc.vehicle if sc is not None else VehicleSpec()
+            self._vehicle = Vehicle(self.frame, params, wind, heading,
+                                    takeoff_airspeed_m_s=airframe.takeoff_airspeed_m_s,
+                                    takeoff_climb_m_s=airframe.takeoff_climb_m_s)
             self._sim_time = 0.0
             self._silent_until = 0.0
             self._reject: tuple[int, int | None, int] | None = None  # seq, result, uploads left
@@ -308,7 +319,8 @@ class SimAutopilot:
             old = self._vehicle
             airborne = not old.state.on_ground
             params.values.update(old.params.values)  # parameters live in EEPROM
-            self._vehicle = Vehicle(self.frame, params, old.wind, 0.0)
+            self._vehicle = Vehicle(self.frame, params, old.wind, 0.0, takeoff_airspeed_m_s=old.takeoff_airspeed_m_s,
+                                    takeoff_climb_m_s=old.takeoff_climb_m_s)
             self._vehicle.state = old.state
             self._vehicle.armed = airborne and old.armed
             self._vehicle.time_s = old.time_s
@@ -396,6 +408,7 @@ class SimAutopilot:
             v.text(SEV_INFO, "EKF3 IMU0 is using GPS")
             self._send_now("HOME_POSITION")
         self._check_gcs_failsafe(now)
+        self._service_deferred()
         self._service_upload(now)
         self._drain_events()
         if self._silent(now):
@@ -685,7 +698,7 @@ class SimAutopilot:
         if c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
             if v.mode not in (Mode.AUTO, Mode.GUIDED):
                 return F  # ignored outside GUIDED/AUTO (GCS_MAVLINK_Plane::handle_command_long_packet)
-            return A if v.change_speed(p[1]) else F
+            return A if v.change_speed(p[1], int(p[0])) else F
         if c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             v.set_mode(Mode.RTL)
             return A
@@ -774,13 +787,35 @@ class SimAutopilot:
         self._upload = _Upload(peer.key, src[0], src[1], msg.count, 0, now, now)
         self._request_next()
 
+    def _paced(self, send: Callable[[], None]) -> None:
+        """Send on a later main-loop tick, as ArduPlane answers the mission protocol (ITEM_PACING_S)."""
+        if self.item_pacing_s <= 0:
+            send()
+        else:
+            self._deferred.append((self._sim_time + self.item_pacing_s, send))
+
+    def _service_deferred(self) -> None:
+        if not self._deferred:
+            return
+        due = [d for d in self._deferred if d[0] <= self._sim_time]
+        if due:
+            self._deferred = [d for d in self._deferred if d[0] > self._sim_time]
+            for _, send in due:
+                send()
+
     def _request_next(self) -> None:
         up = self._upload
         if up is None or up.stalled:
             return
         up.last_req_wall = time.monotonic()
-        # ArduPlane asks with the deprecated MISSION_REQUEST, never MISSION_REQUEST_INT.
-        self._send(self._sender.mission_request_encode(up.sysid, up.compid, up.next_seq, 0))
+        seq = up.next_seq
+
+        def send() -> None:
+            if self._upload is up and up.next_seq == seq and not up.stalled:
+                # ArduPlane asks with the deprecated MISSION_REQUEST, never MISSION_REQUEST_INT.
+                self._send(self._sender.mission_request_encode(up.sysid, up.compid, seq, 0))
+
+        self._paced(send)
 
     def _service_upload(self, now: float) -> None:
         up = self._upload
@@ -884,16 +919,17 @@ class SimAutopilot:
         it = mission[msg.seq]
         current = 1 if msg.seq == self._vehicle.mission_index else 0
         if is_int:
-            self._send(self._sender.mission_item_int_encode(
+            self._paced(lambda: self._send(self._sender.mission_item_int_encode(
                 *src, it.seq, it.frame, it.command, current, it.autocontinue, it.param1, it.param2, it.param3,
-                it.param4, it.x, it.y, it.z, 0))
+                it.param4, it.x, it.y, it.z, 0)))
             return
         if "request" not in self._warned:
             self._warned.add("request")
             self._vehicle.text(SEV_WARNING, "got MISSION_REQUEST; use MISSION_REQUEST_INT!")
         x, y = (it.lat_deg, it.lon_deg) if it.frame in GLOBAL_FRAMES else (float(it.x), float(it.y))
-        self._send(self._sender.mission_item_encode(*src, it.seq, it.frame, it.command, current, it.autocontinue,
-                                                    it.param1, it.param2, it.param3, it.param4, x, y, it.z, 0))
+        self._paced(lambda: self._send(self._sender.mission_item_encode(
+            *src, it.seq, it.frame, it.command, current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
+            x, y, it.z, 0)))
 
     def _on_mission_clear_all(self, peer: Peer, msg: Any, now: float) -> None:
         if not self._for_us(msg):

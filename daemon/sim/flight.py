@@ -17,7 +17,8 @@ ROLL_RATE_MAX_RAD_S = math.radians(90.0)
 ROLL_TAU_S = 0.25
 CLIMB_TAU_S = 0.8
 AIRSPEED_ACCEL_M_S2 = 2.0
-TAKEOFF_ACCEL_M_S2 = 3.0
+AIRSPEED_DECEL_M_S2 = 1.0  # SITL's plane: ~15 s from 26 m/s at the end of the takeoff to 11 m/s
+TAKEOFF_ACCEL_M_S2 = 6.0  # SITL's plane at full throttle: 0 to 20 m/s in ~3 s on the ground
 LANDED_DECEL_M_S2 = 3.0
 
 
@@ -60,7 +61,8 @@ class Demand:
     bank_rad: float = 0.0
     climb_m_s: float = 0.0
     airspeed_m_s: float = 10.0
-    takeoff_roll: bool = False  # on the ground: accelerate and lift off at minimum airspeed
+    takeoff_roll: bool = False  # on the ground: accelerate and lift off at minimum airspeed (or liftoff_m_s)
+    liftoff_m_s: float = 0.0
 
 
 class Wind:
@@ -95,7 +97,7 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
 
     v_cmd = max(limits.airspeed_min_m_s, min(limits.airspeed_max_m_s, demand.airspeed_m_s))
     dv = v_cmd - state.airspeed_m_s
-    state.airspeed_m_s += max(-AIRSPEED_ACCEL_M_S2 * dt, min(AIRSPEED_ACCEL_M_S2 * dt, dv))
+    state.airspeed_m_s += max(-AIRSPEED_DECEL_M_S2 * dt, min(AIRSPEED_ACCEL_M_S2 * dt, dv))
 
     climb_cmd = max(-limits.sink_m_s, min(limits.climb_m_s, demand.climb_m_s))
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)
@@ -117,7 +119,7 @@ def _step_ground(state: AircraftState, demand: Demand, limits: Limits, dt: float
     state.roll_rad = state.climb_m_s = 0.0
     if demand.takeoff_roll:
         state.airspeed_m_s += TAKEOFF_ACCEL_M_S2 * dt
-        if state.airspeed_m_s >= limits.airspeed_min_m_s:
+        if state.airspeed_m_s >= max(limits.airspeed_min_m_s, demand.liftoff_m_s):
             state.on_ground = False
             state.climb_m_s = min(limits.climb_m_s, demand.climb_m_s)
     else:

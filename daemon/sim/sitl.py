@@ -83,10 +83,16 @@ def free_instance(start: int = 10, stop: int = 200) -> int:
     raise SitlError(f"no free SITL instance between {start} and {stop}")
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def free_udp_ports(n: int) -> list[int]:
+    """``n`` distinct free loopback UDP ports (all held open while choosing, so none repeats)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 @dataclass(frozen=True)
@@ -172,8 +178,9 @@ class ArduPlaneSitl:
         self.workdir = self._workdir_arg or Path(tempfile.mkdtemp(prefix="pathguard-sitl-"))
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.instance = self.instance if self.instance is not None else free_instance()
-        self.port = self.port or free_udp_port()
-        self.monitor_port = free_udp_port()
+        ports = free_udp_ports(2)
+        self.port = self.port or next(p for p in ports if p != self.monitor_port)
+        self.monitor_port = next(p for p in ports if p != self.port)
         # Listen before SITL starts: its first packets (and boot messages) are not lost.
         self._conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.monitor_port}", dialect="ardupilotmega",
                                                 source_system=MONITOR_SYSID,

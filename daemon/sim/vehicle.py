@@ -133,11 +133,18 @@ class Sticks:
     any_override: bool = False
 
 
+LIFTOFF_FRACTION = 0.6  # of the takeoff airspeed: SITL's plane leaves the ground at ~15 m/s
+
+
 class Vehicle:
     """One simulated ArduPlane: call ``step(dt, now_wall)``; drain ``events`` for the radio."""
 
-    def __init__(self, frame: LocalFrame, params: Params, wind: Wind, heading_deg: float = 0.0) -> None:
+    def __init__(self, frame: LocalFrame, params: Params, wind: Wind, heading_deg: float = 0.0, *,
+                 takeoff_airspeed_m_s: float = 26.0, takeoff_climb_m_s: float = 7.5) -> None:
         self.frame = frame
+        # The airframe at full throttle, as NAV_TAKEOFF flies it (past AIRSPEED_MAX and TECS_CLMB_MAX).
+        self.takeoff_airspeed_m_s = takeoff_airspeed_m_s
+        self.takeoff_climb_m_s = takeoff_climb_m_s
         self.params = params
         self.wind = wind
         self.state = AircraftState(heading_rad=math.radians(heading_deg) % (2 * math.pi))
@@ -169,6 +176,7 @@ class Vehicle:
         if new == old:
             return True  # Plane::set_mode: already in that mode, nothing is re-entered
         self.mode = new
+        self.airspeed_target_m_s = self.params["AIRSPEED_CRUISE"]  # Mode::enter: new_airspeed_cm = -1
         if new == Mode.AUTO:
             self._start_or_resume()
         elif new == Mode.LOITER or new == Mode.CIRCLE:
@@ -244,10 +252,19 @@ class Vehicle:
         for target in (self.guided, self.nav, self.loiter):
             target.alt_m = alt_rel_m
 
-    def change_speed(self, speed_m_s: float) -> bool:
-        if speed_m_s <= 0:
+    def change_speed(self, speed_m_s: float, speed_type: int = 0) -> bool:
+        """DO_CHANGE_SPEED as Plane::do_change_speed: airspeed inside [AIRSPEED_MIN, AIRSPEED_MAX] or -2
+        (back to AIRSPEED_CRUISE); anything else is refused. Type 1 sets a minimum groundspeed (not modelled)."""
+        if speed_type == 1:
+            return True
+        if speed_type != 0:
             return False
-        self.airspeed_target_m_s = max(self.params["AIRSPEED_MIN"], min(self.params["AIRSPEED_MAX"], speed_m_s))
+        if speed_m_s == -2.0:
+            self.airspeed_target_m_s = self.params["AIRSPEED_CRUISE"]
+            return True
+        if not self.params["AIRSPEED_MIN"] <= speed_m_s <= self.params["AIRSPEED_MAX"]:
+            return False
+        self.airspeed_target_m_s = speed_m_s
         return True
 
     # -- simulation ----------------------------------------------------------------------------
@@ -264,8 +281,14 @@ class Vehicle:
 
     def _limits(self) -> Limits:
         p = self.params
+        if self._taking_off():
+            return Limits(math.radians(p["ROLL_LIMIT_DEG"]), self.takeoff_climb_m_s, p["TECS_SINK_MAX"],
+                          p["AIRSPEED_MIN"], max(p["AIRSPEED_MAX"], self.takeoff_airspeed_m_s))
         return Limits(math.radians(p["ROLL_LIMIT_DEG"]), p["TECS_CLMB_MAX"], p["TECS_SINK_MAX"],
                       p["AIRSPEED_MIN"], p["AIRSPEED_MAX"])
+
+    def _taking_off(self) -> bool:
+        return self.mode in (Mode.AUTO, Mode.TAKEOFF) and self.nav.kind == "takeoff"
 
     def _sticks(self, now_wall: float) -> Sticks:
         p = self.params
@@ -307,10 +330,12 @@ class Vehicle:
 
         target = self._active_target()
         if st.on_ground:
-            takeoff = target.kind == "takeoff"
-            return Demand(0.0, p["TECS_CLMB_MAX"], self.airspeed_target_m_s, takeoff_roll=takeoff)
+            if target.kind == "takeoff":  # full throttle down the runway (takeoff_calc_throttle)
+                return Demand(0.0, self.takeoff_climb_m_s, self.takeoff_airspeed_m_s, takeoff_roll=True,
+                              liftoff_m_s=LIFTOFF_FRACTION * self.takeoff_airspeed_m_s)
+            return Demand(0.0, p["TECS_CLMB_MAX"], self.airspeed_target_m_s)
         bank, climb = self._guidance(target, dt)
-        speed = self.airspeed_target_m_s
+        speed = self.takeoff_airspeed_m_s if target.kind == "takeoff" else self.airspeed_target_m_s
         if sticks.any_override:
             mixing = int(p["STICK_MIXING"])
             if mixing == 1:
@@ -339,12 +364,13 @@ class Vehicle:
         st, p = self.state, self.params
         l1 = flight.l1_distance_m(st.groundspeed_m_s, p["NAVL1_PERIOD"], p["NAVL1_DAMPING"])
         pos = (st.e_m, st.n_m)
-        climb_max = p["TECS_CLMB_MAX"]
         if target.kind == "takeoff":
             # Wings level on the takeoff heading, full climb (Plane::takeoff_calc_roll).
             if st.u_m >= target.alt_m:
                 return 0.0, 0.0
-            return 0.0, climb_max
+            # Full throttle, the climb held to what the pitch limit allows at this airspeed.
+            pitch_max = math.radians(p["PTCH_LIM_MAX_DEG"])
+            return 0.0, min(self.takeoff_climb_m_s, st.airspeed_m_s * math.sin(pitch_max))
         if target.kind in ("wp", "land"):
             carrot = flight.track_carrot(pos, target.prev_en, target.target_en, l1)
             bank = flight.bank_to_carrot(st, carrot, l1)
@@ -405,8 +431,8 @@ class Vehicle:
             item = self.mission[seq]
             if item.command in NAV_COMMANDS:
                 break
-            if item.command == DO_CHANGE_SPEED and item.param2 > 0:
-                self.change_speed(item.param2)
+            if item.command == DO_CHANGE_SPEED:
+                self.change_speed(item.param2, int(item.param1))
             self._reached(seq)
             seq += 1
             self.mission_index = seq
@@ -427,9 +453,11 @@ class Vehicle:
             accept = item.param2 if item.param2 > 0 else p["WP_RADIUS"]
             self.nav = NavTarget("wp", en, prev, alt, accept_m=accept, seq=seq, command=item.command)
         elif item.command == NAV_RETURN_TO_LAUNCH:
+            # Plane::start_command: set_mode(mode_rtl, ModeReason::MISSION_CMD), seen on SITL as RTL at the item.
             rtl_alt = p["RTL_ALTITUDE"] if p["RTL_ALTITUDE"] >= 0 else self.state.u_m
             self.nav = NavTarget("loiter", (0.0, 0.0), prev, rtl_alt, abs(p["WP_LOITER_RAD"]),
                                  p["WP_LOITER_RAD"] >= 0, seq=seq, command=item.command)
+            self.set_mode(Mode.RTL, "mission")
         elif item.command == NAV_LAND:
             self.nav = NavTarget("land", en, prev, 0.0, seq=seq, command=item.command)
         else:

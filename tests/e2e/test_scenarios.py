@@ -37,6 +37,10 @@ async def test_figure6_diverts_to_tp11_and_flies_the_loop_reversed(tmp_path):
     assert (6, "00001", True) == (decision["case"], decision["bits"], decision["nn_side"])
     assert summary["replans"] >= 1
     assert h.of_kind("sga_active")
+    # The NN reroute flies first as a short mission (detour, TP11, Home): a few items, not the whole tour.
+    nn = h.of_kind("nn_active")[0]
+    head_upload = next(e for e in h.of_kind("upload") if e["source"] == "nn")
+    assert nn["items"] == head_upload["items"] <= 8
     for name in ("route.png", "events.jsonl", "summary.json"):
         assert (tmp_path / name).stat().st_size > 0
     assert summary == json.loads((tmp_path / "summary.json").read_text())

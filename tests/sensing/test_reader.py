@@ -142,6 +142,23 @@ def test_ttc_mode_threshold_follows_airspeed() -> None:
     assert not reader.sweep["head"].blocked
 
 
+def test_turn_mode_blocks_the_head_where_a_turn_must_begin() -> None:
+    """With block_mode='turn' the head blocks at the distance a turn needs now (35 m at speed), never
+    closer than block_range_m (20 m when slow), and the side sectors keep block_range_m."""
+    clock = Clock()
+    need = {"m": 35.0}
+    reader = SweepReader(replace(LidarConfig(), block_mode="turn"), clock=clock, avoid_distance=lambda: need["m"])
+    feed(reader, clock, "head", [34.0] * 3)
+    feed(reader, clock, "left", [34.0] * 3)
+    assert (True, False) == (reader.sweep["head"].blocked, reader.sweep["left"].blocked)
+    feed(reader, clock, "head", [None] * 3)
+    need["m"] = 5.0
+    feed(reader, clock, "head", [25.0] * 3)
+    assert not reader.sweep["head"].blocked
+    feed(reader, clock, "head", [19.0] * 3)
+    assert reader.sweep["head"].blocked
+
+
 def test_broken_vehicle_sources_do_not_stop_sensing() -> None:
     """An attitude source that raises is counted and the reading is still used."""
     clock = Clock()

@@ -50,7 +50,8 @@ def test_shipped_scenario_shows_its_pattern(path):
 
 
 def test_figure6_loop_and_nearest_tp():
-    """Figure 6: 11 TPs round a loop; from the detection point TP 11 is the nearest TP other than TP 1."""
+    """Figure 6: 11 TPs round a loop; from the detection point TP 11 is the nearest TP other than TP 1.
+    The aircraft takes off facing away from the first leg (ArduPlane's takeoff run is no leg at cruise)."""
     sc = load_scenario(SCENARIO_DIR / "figure6.toml")
     tps = sc.tp_enu()
     assert 11 == len(tps)
@@ -60,7 +61,8 @@ def test_figure6_loop_and_nearest_tp():
     p = (u[0] * along, u[1] * along)
     others = {i: math.hypot(t[0] - p[0], t[1] - p[1]) for i, t in enumerate(tps, start=1) if i != 1}
     assert 11 == min(others, key=others.get)
-    assert 54.4 == round(sc.initial_heading_deg(), 1)
+    leg_deg = math.degrees(math.atan2(tps[0][0], tps[0][1]))
+    assert 180.0 == round((sc.initial_heading_deg() - leg_deg) % 360.0)
 
 
 def write(tmp_path: Path, text: str) -> Path:

@@ -133,7 +133,7 @@ def test_static_world_driver_from_a_scenario_file(repo):
     cfg = LidarConfig(world=str(repo / "config" / "scenarios" / "figure6.toml"))
     lidar = static_world_driver(cfg)
     assert 1 == len(lidar.world.obstacles)
-    assert 54.4 == round(lidar.pose_source().heading_deg, 1)
+    assert round(load_scenario("figure6").initial_heading_deg(), 1) == round(lidar.pose_source().heading_deg, 1)
     assert math.isclose(50.0, lidar.pose_source().alt_rel_m)
 
 

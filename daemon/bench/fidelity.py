@@ -1,0 +1,175 @@
+"""`pathguard bench fidelity`: the built-in simulator against real ArduPlane SITL, scenario by scenario.
+
+The same scenario (Home, takeoff heading, aircraft, wind) is flown by the unchanged daemon on both:
+the built-in simulator and ArduPilot's own SITL. Compared per scenario: the outcome (TP order,
+decisions, reroute count), flight time and flown distance, and the distance between the two tracks
+matched by along-track progress; and, from the flights themselves, the aircraft's behaviour: turn
+radius at the bank limit, roll-in time, climb rate, takeoff distance and mission upload time per
+item. ArduPlane is the reference: a difference is the built-in simulator's to close.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+from typing import Any
+
+import numpy as np
+
+from pathguard.commands import common
+
+HELP = "built-in simulator vs ArduPlane SITL on the same scenarios: outcome, time, distance, track, physics"
+# no_obstacle: takeoff and 90-degree turns; figure6: a GUIDED reposition and NN reroute; left_turn: a
+# reroute to a side; climb: a climb over a low obstacle.
+SCENARIOS = ("no_obstacle", "figure6", "left_turn", "climb")
+TARGETS = {"time_diff_pct": 5.0, "distance_diff_pct": 5.0, "track_p95_m": 15.0}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sitl", default="", metavar="PATH",
+                   help="the arduplane SITL binary (default $PATHGUARD_SITL_BIN or ../shared/sitl/arduplane)")
+    p.add_argument("--speedup", type=float, default=10.0, help="both simulators' speedup (default 10)")
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), metavar="NAME")
+
+
+async def fly(name: str, speedup: float, sitl_binary: str | None) -> dict[str, Any]:
+    """One flight of ``name``: built-in (``sitl_binary`` None) or SITL; summary, events and samples."""
+    from pathguard.service.sim_flight import SimFlight
+    from pathguard.sim.scenario import load_scenario
+    from pathguard.sim.sitl import ArduPlaneSitl
+
+    scenario = load_scenario(name)
+    if sitl_binary is None:
+        async with SimFlight(scenario, speedup=speedup) as flight:
+            await flight.finished()
+            return _flown(flight)
+    sitl = ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary or None, speedup=speedup)
+    async with sitl, SimFlight(scenario, speedup=speedup, autopilot_url=sitl.url) as flight:
+        await flight.finished()
+        return _flown(flight)
+
+
+def _flown(flight: Any) -> dict[str, Any]:
+    return {"summary": flight.summary(), "events": list(flight.events.events),
+            "samples": np.array(flight.samples, dtype=float).reshape(-1, 6),
+            "bank_limit_deg": flight.daemon.vehicle.aircraft.bank_limit_deg if flight.daemon.vehicle else math.nan,
+            "takeoff_alt_m": flight.scenario.mission.takeoff_alt_m}
+
+
+# ---------------------------------------------------------------------------------------------- comparison
+def airborne(samples: np.ndarray) -> np.ndarray:
+    """From the first moving sample (the takeoff roll) on."""
+    moving = np.nonzero(samples[:, 5] > 1.0)[0]
+    return samples[moving[0]:] if len(moving) else samples[:0]
+
+
+def track_distance_m(a: np.ndarray, b: np.ndarray, n: int = 1000) -> dict[str, float | None]:
+    """Distances between two tracks at the same fraction of their along-track length (p50/p95/max)."""
+    def at_progress(xy: np.ndarray) -> np.ndarray:
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        u = np.linspace(0.0, s[-1], n)
+        return np.column_stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])])
+
+    if len(a) < 2 or len(b) < 2:
+        return {"p50": None, "p95": None, "max": None}
+    d = np.hypot(*(at_progress(a[:, 1:3]) - at_progress(b[:, 1:3])).T)
+    return {"p50": round(float(np.percentile(d, 50)), 1), "p95": round(float(np.percentile(d, 95)), 1),
+            "max": round(float(d.max()), 1)}
+
+
+def _circle_fit(xy: np.ndarray) -> float | None:
+    """Least-squares circle radius through points (Kasa's fit)."""
+    if len(xy) < 5:
+        return None
+    x, y = xy[:, 0], xy[:, 1]
+    a = np.column_stack([x, y, np.ones_like(x)])
+    c, *_ = np.linalg.lstsq(a, x * x + y * y, rcond=None)
+    r2 = c[2] + (c[0] / 2) ** 2 + (c[1] / 2) ** 2
+    return float(math.sqrt(r2)) if r2 > 0 else None
+
+
+def physics(flown: dict[str, Any]) -> dict[str, float | None]:
+    """The aircraft's behaviour as the flight shows it."""
+    s = airborne(flown["samples"])
+    out: dict[str, float | None] = {"turn_radius_m": None, "roll_in_s": None, "climb_rate_m_s": None,
+                                    "takeoff_distance_m": None, "upload_ms_per_item": None}
+    if len(s) < 10:
+        return out
+    t, xy, alt, roll = s[:, 0], s[:, 1:3], s[:, 3], s[:, 4]
+    limit = flown["bank_limit_deg"]
+    steady = np.abs(roll) >= 0.85 * limit
+    if steady.any():
+        # The longest run of samples at the bank limit: the steady part of one turn.
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], steady.astype(int), [0]])))
+        runs = edges.reshape(-1, 2)
+        i0, i1 = max(runs, key=lambda r: r[1] - r[0])
+        radius = _circle_fit(xy[i0:i1])
+        out["turn_radius_m"] = None if radius is None else round(radius, 1)
+        first = runs[0][0]
+        level = np.flatnonzero(np.abs(roll[:first]) < 5.0)
+        if len(level):
+            out["roll_in_s"] = round(float(t[first] - t[level[-1]]), 2)
+    window = max(1, int(np.searchsorted(t, t[0] + 3.0)))
+    if len(t) > window:
+        rates = (alt[window:] - alt[:-window]) / np.maximum(1e-6, t[window:] - t[:-window])
+        out["climb_rate_m_s"] = round(float(rates.max()), 2)
+    up = np.flatnonzero(alt >= flown["takeoff_alt_m"] - 1.0)
+    if len(up):
+        out["takeoff_distance_m"] = round(float(np.hypot(*(xy[up[0]] - xy[0]))), 1)
+    per_item = [e["upload_ms"] / e["items"] for e in flown["events"] if e["kind"] == "upload" and e.get("items")]
+    if per_item:
+        out["upload_ms_per_item"] = round(float(np.median(per_item)), 2)
+    return out
+
+
+def outcome(flown: dict[str, Any]) -> dict[str, Any]:
+    s = flown["summary"]
+    return {"completed": s["completed"], "collisions": s["collisions"], "tps_visited": s["tps_visited"],
+            "decisions": [e["decision"] for e in flown["events"] if e["kind"] == "decision"][:1],
+            "reroutes": s["reroutes"], "flight_time_s": s["flight_time_s"], "distance_m": s["distance_m"]}
+
+
+def compare(name: str, builtin: dict[str, Any], sitl: dict[str, Any]) -> dict[str, Any]:
+    a, b = outcome(builtin), outcome(sitl)
+    same = {"tp_order": a["tps_visited"] == b["tps_visited"], "first_decision": a["decisions"] == b["decisions"],
+            "reroutes": a["reroutes"] == b["reroutes"], "completed": a["completed"] and b["completed"],
+            "no_collision": a["collisions"] == 0 == b["collisions"]}
+
+    def pct(x: float, ref: float) -> float | None:
+        return round(100.0 * abs(x - ref) / ref, 1) if ref else None
+
+    track = track_distance_m(airborne(builtin["samples"]), airborne(sitl["samples"]))
+    diff = {"time_diff_pct": pct(a["flight_time_s"], b["flight_time_s"]),
+            "distance_diff_pct": pct(a["distance_m"], b["distance_m"]), "track_m": track}
+    met = {"same_outcome": all(same.values()),
+           "time": diff["time_diff_pct"] is not None and diff["time_diff_pct"] <= TARGETS["time_diff_pct"],
+           "distance": diff["distance_diff_pct"] is not None
+           and diff["distance_diff_pct"] <= TARGETS["distance_diff_pct"],
+           "track": track["p95"] is not None and track["p95"] <= TARGETS["track_p95_m"]}
+    return {"scenario": name, "same": same, **diff, "builtin": {**a, **physics(builtin)},
+            "sitl": {**b, **physics(sitl)}, "targets_met": met}
+
+
+def main(args: argparse.Namespace) -> int:
+    from pathguard.errors import InputError
+    from pathguard.sim.sitl import find_sitl_binary
+
+    common.config_from(args)
+    if not args.sitl and find_sitl_binary()[0] is None:
+        raise InputError("--sitl", "", find_sitl_binary()[1])
+    rows = []
+    for name in args.scenarios:
+        builtin = asyncio.run(fly(name, args.speedup, None))
+        sitl = asyncio.run(fly(name, args.speedup, args.sitl))
+        rows.append(compare(name, builtin, sitl))
+    result = {"benchmark": "fidelity", "speedup": args.speedup, "targets": TARGETS, "scenarios": rows,
+              "same_outcome_everywhere": all(r["targets_met"]["same_outcome"] for r in rows)}
+    if args.json:
+        common.print_json(result)
+    else:
+        for r in rows:
+            common.say(f"{r['scenario']:12s} same outcome {r['targets_met']['same_outcome']}  "
+                       f"time {r['time_diff_pct']} %  distance {r['distance_diff_pct']} %  "
+                       f"track p95 {r['track_m']['p95']} m")
+    return 0

@@ -1,0 +1,61 @@
+"""The turning physics the avoidance is sized from: radius, reaction, the distance a turn needs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pathguard.aircraft import (
+    G_M_S2,
+    avoid_distance_m,
+    max_speed_for_range,
+    reaction_distance_m,
+    turn_radius_m,
+)
+
+
+def flown_closest_approach(speed: float, bank: float, ahead_m: float, radius_m: float) -> float:
+    """Fly it: straight on for the reaction distance, then a full-bank turn; the closest the path
+    comes to an obstacle centre ``ahead_m`` + ``radius_m`` ahead, less its radius."""
+    d = reaction_distance_m(speed, bank)
+    r_turn = turn_radius_m(speed, bank)
+    straight = np.column_stack([np.zeros(200), np.linspace(0.0, d, 200)])
+    angle = np.linspace(0.0, math.pi, 4000)
+    arc = np.column_stack([r_turn * (1 - np.cos(angle)), d + r_turn * np.sin(angle)])
+    path = np.vstack([straight, arc])
+    centre = np.array([0.0, ahead_m + radius_m])
+    return float(np.min(np.hypot(*(path - centre).T))) - radius_m
+
+
+def test_turn_radius_is_v_squared_over_g_tan_bank():
+    """At 22 m/s and 45 degrees of bank the radius is 22^2 / g, about 49 m; at 65 degrees about 23 m."""
+    assert 22.0 ** 2 / G_M_S2 == pytest.approx(turn_radius_m(22.0, 45.0))
+    assert 23.0 == pytest.approx(turn_radius_m(22.0, 65.0), abs=0.1)
+
+
+def test_avoid_distance_with_a_point_obstacle_is_reaction_plus_the_chord():
+    """For a point obstacle the turn must start sqrt(c^2 + 2 c R) short of it, after the reaction distance."""
+    v, bank, c = 15.0, 45.0, 10.0
+    r_turn = turn_radius_m(v, bank)
+    expected = reaction_distance_m(v, bank) + math.sqrt(c * c + 2 * c * r_turn)
+    assert expected == pytest.approx(avoid_distance_m(v, bank, c, obstacle_radius_m=0.0))
+
+
+@pytest.mark.parametrize(("speed", "bank", "clearance", "radius"), [(10.0, 45.0, 15.0, 10.0), (22.0, 65.0, 10.0, 8.0),
+                                                                    (22.0, 45.0, 10.0, 10.0), (14.0, 30.0, 5.0, 3.0)])
+def test_a_turn_begun_at_the_avoid_distance_passes_by_the_clearance_when_flown(speed, bank, clearance, radius):
+    """Flying the straight-then-turn path from the avoid distance passes the obstacle by the clearance,
+    and from 5 m closer by less."""
+    ahead = avoid_distance_m(speed, bank, clearance, obstacle_radius_m=radius)
+    assert clearance == pytest.approx(flown_closest_approach(speed, bank, ahead, radius), abs=0.05)
+    assert flown_closest_approach(speed, bank, ahead - 5.0, radius) < clearance - 0.5
+
+
+def test_max_speed_for_a_sensor_range_is_the_inverse():
+    """The speed a 40 m sensor allows needs 40 m, and the distance grows with speed."""
+    v = max_speed_for_range(40.0, 45.0, 10.0)
+    assert 40.0 == pytest.approx(avoid_distance_m(v, 45.0, 10.0), abs=0.01)
+    assert avoid_distance_m(v + 1.0, 45.0, 10.0) > 40.0
+    assert 0.0 == max_speed_for_range(1.0, 45.0, 10.0)

@@ -1,0 +1,51 @@
+"""`pathguard bench fidelity`: the built-in simulator measured against ArduPlane SITL."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pathguard.bench.fidelity import _circle_fit, compare, fly, physics, track_distance_m
+
+
+def samples(xy: np.ndarray, dt: float = 0.1) -> np.ndarray:
+    n = len(xy)
+    return np.column_stack([np.arange(n) * dt, xy[:, 0], xy[:, 1], np.full(n, 50.0), np.zeros(n), np.full(n, 10.0)])
+
+
+def test_track_distance_matches_points_by_along_track_progress():
+    """Two tracks along the same line, sampled differently, are 0 m apart; shifted 7 m sideways, 7 m."""
+    a = samples(np.column_stack([np.zeros(50), np.linspace(0, 500, 50)]))
+    b = samples(np.column_stack([np.zeros(200), np.linspace(0, 500, 200)]))
+    assert 0.0 == pytest.approx(track_distance_m(a, b)["p95"], abs=0.1)
+    shifted = b.copy()
+    shifted[:, 1] += 7.0
+    assert {"p50": 7.0, "p95": 7.0, "max": 7.0} == track_distance_m(a, shifted)
+
+
+def test_turn_radius_is_fitted_from_the_flown_circle():
+    """A flown arc of radius 49 m at the bank limit gives 49 m."""
+    angle = np.linspace(0.0, math.pi, 60)
+    assert 49.0 == pytest.approx(_circle_fit(np.column_stack([49 * np.cos(angle) + 3, 49 * np.sin(angle) - 8])))
+    s = samples(np.column_stack([49 * np.cos(angle), 49 * np.sin(angle)]))
+    s[:, 4] = 45.0
+    flown = {"samples": s, "bank_limit_deg": 45.0, "takeoff_alt_m": 30.0, "events": []}
+    assert 49.0 == pytest.approx(physics(flown)["turn_radius_m"], abs=0.1)
+
+
+@pytest.mark.sitl
+@pytest.mark.slow
+async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(sitl_binary):
+    """The same scenario on both simulators has the same outcome, and each flight's turn radius,
+    climb rate, takeoff distance and upload time per item are measured."""
+    builtin = await fly("no_obstacle", 10.0, None)
+    sitl = await fly("no_obstacle", 10.0, str(sitl_binary))
+    row = compare("no_obstacle", builtin, sitl)
+    assert row["targets_met"]["same_outcome"], row
+    for side in ("builtin", "sitl"):
+        measured = row[side]
+        assert all(measured[k] is not None for k in ("turn_radius_m", "climb_rate_m_s", "takeoff_distance_m",
+                                                     "upload_ms_per_item")), measured
+    assert row["track_m"]["p95"] is not None

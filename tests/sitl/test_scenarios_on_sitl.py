@@ -1,0 +1,61 @@
+"""Every shipped scenario flown on real ArduPlane SITL, with the outcome the built-in simulator gives.
+
+SITL gets the scenario's Home, takeoff heading, [vehicle] and [wind] (``ArduPlaneSitl.for_scenario``);
+``pathguard sim --autopilot`` flies it with the unchanged daemon through MAVSDK, the simulated LIDAR
+ray-casting from SITL's telemetry. What each scenario is built to show ([expect]: the Table 1
+decision, the TP the reroute diverts to, the order flown) must hold on ArduPlane too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from pathguard.sim.scenario import load_scenario
+from pathguard.testing import ArduPlaneSitl, SimHarness
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+
+SPEEDUP = 10.0  # SITL keeps its clock at 10x on 2 cores beside the daemon: checked in every flight below
+HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
+SCENARIOS = ("no_obstacle", "figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
+
+
+async def fly_on_sitl(name: str, sitl_binary, tmp_path) -> tuple[dict, SimHarness, ArduPlaneSitl]:
+    scenario = load_scenario(name)
+    async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SPEEDUP) as sitl:
+        async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path, autopilot_url=sitl.url) as h:
+            wall0, sim0 = time.monotonic(), sitl.sim_time_s()
+            finished = await h.finished()
+            rate = (sitl.sim_time_s() - sim0) / (time.monotonic() - wall0)
+            summary = h.write_report()
+        texts = list(sitl.statustexts)
+    assert finished, (tmp_path / "events.jsonl").read_text()[-3000:]
+    assert rate >= HONEST_FRACTION * SPEEDUP, f"SITL ran at {rate:.1f}x, the daemon assumed {SPEEDUP:g}x"
+    return summary, h, texts
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(name, sitl_binary, tmp_path):
+    """On ArduPlane the scenario completes with no collision, every TP visited and Home reached, and
+    shows what it was built to show: the first decision, the TP diverted to and the order flown."""
+    summary, h, texts = await fly_on_sitl(name, sitl_binary, tmp_path)
+    expect = load_scenario(name).expect
+    assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
+    assert summary["tps_planned"] == len(summary["tps_visited"])
+    # ArduPlane's own word for each item it completed ("Reached waypoint #k" or "Passed waypoint #k").
+    done = ("Reached waypoint", "Passed waypoint")
+    items_done = {int(t.split("#")[1].split()[0]) for t in texts if t.startswith(done)}
+    assert len(items_done) >= summary["tps_planned"]
+    setup = summary["autopilot_setup"]
+    assert ({}, True, True) == (setup["failed"], setup["sitl"], setup["heading_ok"])
+    decisions = h.of_kind("decision")
+    if expect.decision not in ("", "proceed"):
+        assert (expect.pattern, expect.decision) == (decisions[0]["bits"], decisions[0]["decision"])
+    else:
+        assert [] == decisions
+    if expect.divert_to is not None:
+        assert f"TP{expect.divert_to}" == h.of_kind("reroute")[0]["next_tp"]
+    if expect.order:
+        assert [f"TP{i}" for i in expect.order] == summary["tps_visited"]
