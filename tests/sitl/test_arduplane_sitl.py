@@ -93,3 +93,31 @@ async def test_mission_round_trip_arming_guided_and_back_to_auto_on_arduplane(si
             await vehicle.wait_for(lambda s: s.mission_current == 3, 10.0, "MISSION_CURRENT 3")
         finally:
             await vehicle.close()
+
+
+async def test_a_scenarios_aircraft_is_set_on_arduplane_read_back_and_a_wrong_heading_is_named(sitl_binary):
+    """On SITL with its own plane.parm, the scenario's [vehicle] and [wind] become ArduPlane parameters
+    (read back), and an aircraft standing 60 degrees off the scenario's takeoff heading is reported."""
+    from dataclasses import replace
+
+    from pathguard.sim.autopilot_setup import apply_scenario
+
+    base = load_scenario("no_obstacle")  # takes off along 0 degrees
+    scenario = replace(base, wind=replace(base.wind, speed_m_s=4.0, from_deg=270.0))
+    async with ArduPlaneSitl(binary=sitl_binary, heading_deg=300.0, speedup=SPEEDUP) as sitl:
+        vehicle = Vehicle(AutopilotConfig(url=sitl.url), MissionConfig(), url=sitl.url)
+        await vehicle.connect()
+        try:
+            await vehicle.wait_ready(60.0)
+            await asyncio.sleep(3.0)  # the EKF's yaw settles
+            report = await apply_scenario(vehicle, scenario)
+            assert (True, {}) == (report.sitl, report.failed)
+            assert {"AIRSPEED_CRUISE": 10.0, "ROLL_LIMIT_DEG": 45.0, "SIM_WIND_SPD": 4.0,
+                    "SIM_WIND_DIR": 270.0} == {k: report.set[k] for k in ("AIRSPEED_CRUISE", "ROLL_LIMIT_DEG",
+                                                                          "SIM_WIND_SPD", "SIM_WIND_DIR")}
+            assert 10.0 == await asyncio.to_thread(sitl.get_param, "AIRSPEED_CRUISE")
+            assert not report.heading_ok and abs(report.heading_error_deg - 60.0) < 6.0
+            aircraft = await vehicle.read_aircraft()
+            assert (45.0, 10.0) == (aircraft.bank_limit_deg, aircraft.airspeed_cruise_m_s)
+        finally:
+            await vehicle.close()

@@ -147,3 +147,29 @@ async def test_companion_side_faults_are_injected_against_an_external_autopilot(
             assert [["mode_override"]] == [e["kinds"] for e in flight.events.of_kind("faults_skipped")]
     finally:
         await asyncio.to_thread(sim.stop)
+
+
+async def test_wind_cannot_be_set_on_an_autopilot_that_is_not_sitl_and_that_is_said():
+    """Against the built-in autopilot (no SIM_* parameters) the scenario's aircraft is set and read back,
+    and its wind is named as not set, with the reason."""
+    from dataclasses import replace
+
+    from pathguard.configuration import AutopilotConfig, MissionConfig
+    from pathguard.link import Vehicle
+    from pathguard.sim.autopilot_setup import apply_scenario
+
+    base = load_scenario("no_obstacle")
+    scenario = replace(base, wind=replace(base.wind, speed_m_s=3.0), vehicle=replace(base.vehicle, cruise_m_s=12.0))
+    port = free_udp_port()
+    sim = SimAutopilot(f"udpout:127.0.0.1:{port}", speedup=SPEEDUP, warmup_s=0.5)
+    sim.start()
+    vehicle = Vehicle(AutopilotConfig(url=f"udpin://127.0.0.1:{port}"), MissionConfig())
+    try:
+        await vehicle.connect()
+        report = await apply_scenario(vehicle, scenario)
+        assert (False, ["wind"]) == (report.sitl, list(report.failed))
+        assert "not ArduPilot SITL" in report.failed["wind"]
+        assert 12.0 == report.set["AIRSPEED_CRUISE"] == sim.params["AIRSPEED_CRUISE"]
+    finally:
+        await vehicle.close()
+        await asyncio.to_thread(sim.stop)
