@@ -19,6 +19,7 @@ CLIMB_TAU_S = 0.8
 AIRSPEED_ACCEL_M_S2 = 2.0
 AIRSPEED_DECEL_M_S2 = 1.0  # SITL's plane: ~15 s from 26 m/s at the end of the takeoff to 11 m/s
 TAKEOFF_ACCEL_M_S2 = 6.0  # SITL's plane at full throttle: 0 to 20 m/s in ~3 s on the ground
+TAKEOFF_CLIMB_ACCEL_M_S2 = 3.0  # ... and 15 to 26 m/s in the ~4 s climb to 30 m
 LANDED_DECEL_M_S2 = 3.0
 
 
@@ -63,6 +64,7 @@ class Demand:
     airspeed_m_s: float = 10.0
     takeoff_roll: bool = False  # on the ground: accelerate and lift off at minimum airspeed (or liftoff_m_s)
     liftoff_m_s: float = 0.0
+    full_throttle: bool = False  # the takeoff climb: airspeed rises at TAKEOFF_CLIMB_ACCEL_M_S2
 
 
 class Wind:
@@ -97,7 +99,8 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
 
     v_cmd = max(limits.airspeed_min_m_s, min(limits.airspeed_max_m_s, demand.airspeed_m_s))
     dv = v_cmd - state.airspeed_m_s
-    state.airspeed_m_s += max(-AIRSPEED_DECEL_M_S2 * dt, min(AIRSPEED_ACCEL_M_S2 * dt, dv))
+    accel = TAKEOFF_CLIMB_ACCEL_M_S2 if demand.full_throttle else AIRSPEED_ACCEL_M_S2
+    state.airspeed_m_s += max(-AIRSPEED_DECEL_M_S2 * dt, min(accel * dt, dv))
 
     climb_cmd = max(-limits.sink_m_s, min(limits.climb_m_s, demand.climb_m_s))
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)

@@ -140,7 +140,7 @@ class Vehicle:
     """One simulated ArduPlane: call ``step(dt, now_wall)``; drain ``events`` for the radio."""
 
     def __init__(self, frame: LocalFrame, params: Params, wind: Wind, heading_deg: float = 0.0, *,
-                 takeoff_airspeed_m_s: float = 26.0, takeoff_climb_m_s: float = 7.5) -> None:
+                 takeoff_airspeed_m_s: float = 28.0, takeoff_climb_m_s: float = 7.5) -> None:
         self.frame = frame
         # The airframe at full throttle, as NAV_TAKEOFF flies it (past AIRSPEED_MAX and TECS_CLMB_MAX).
         self.takeoff_airspeed_m_s = takeoff_airspeed_m_s
@@ -335,7 +335,8 @@ class Vehicle:
                               liftoff_m_s=LIFTOFF_FRACTION * self.takeoff_airspeed_m_s)
             return Demand(0.0, p["TECS_CLMB_MAX"], self.airspeed_target_m_s)
         bank, climb = self._guidance(target, dt)
-        speed = self.takeoff_airspeed_m_s if target.kind == "takeoff" else self.airspeed_target_m_s
+        taking_off = target.kind == "takeoff"
+        speed = self.takeoff_airspeed_m_s if taking_off else self.airspeed_target_m_s
         if sticks.any_override:
             mixing = int(p["STICK_MIXING"])
             if mixing == 1:
@@ -349,7 +350,7 @@ class Vehicle:
                 bank = sticks.roll * limit if abs(_dz(sticks.roll)) > 0 else bank
             if p["THROTTLE_NUDGE"] and sticks.throttle > 0.5 and target.kind != "takeoff":
                 speed += (sticks.throttle - 0.5) / 0.5 * (p["AIRSPEED_MAX"] - speed)
-        return Demand(bank, climb, speed)
+        return Demand(bank, climb, speed, full_throttle=taking_off)
 
     def _active_target(self) -> NavTarget:
         if self.mode == Mode.AUTO:
