@@ -52,14 +52,13 @@ def _plan(args: argparse.Namespace, cfg: Config):
 
 async def _run(args: argparse.Namespace, cfg: Config) -> int:
     from pathguard.link import Vehicle, build_mission_items, item_summary
+    from pathguard.link.missions import with_home_passes
 
     mission, algorithm, tp_order, plan_ms = _plan(args, cfg)
-    route = [(mission.tps[i].lat_deg, mission.tps[i].lon_deg) for i in tp_order]
-    if cfg.mission.takeoff and cfg.mission.start_at_home:
-        route.insert(0, (mission.home.lat_deg, mission.home.lon_deg))  # the tour starts at Home, as the daemon flies it
-    if cfg.mission.return_home == "rtl":
-        route.append((mission.home.lat_deg, mission.home.lon_deg))  # the last leg tracked to Home, then RTL
-    items = build_mission_items(route, cfg.mission, home=(mission.home.lat_deg, mission.home.lon_deg))
+    home = (mission.home.lat_deg, mission.home.lon_deg)
+    route = with_home_passes([(mission.tps[i].lat_deg, mission.tps[i].lon_deg) for i in tp_order], home,
+                             cfg.mission, takeoff=cfg.mission.takeoff)
+    items = build_mission_items(route, cfg.mission, home=home)
     autopilot = dataclasses.replace(cfg.autopilot, url=args.connect) if args.connect else cfg.autopilot
     t0 = time.perf_counter()
     async with Vehicle(autopilot, cfg.mission) as vehicle:

@@ -13,7 +13,7 @@ from typing import Any
 
 from pathguard.aircraft import SpeedPlan, speed_plan
 from pathguard.link.errors import LinkError
-from pathguard.link.state import PlaneMode
+from pathguard.link.state import PlaneMode, mode_name
 from pathguard.logs import get_logger
 
 log = get_logger("decision.speed")
@@ -51,7 +51,7 @@ class SpeedGovernor:
                 continue
             self._applied_mode = s.custom_mode
             self.sent += 1
-            self.events.emit("speed_limit", airspeed_m_s=self.plan.target_m_s, mode=PlaneMode(s.custom_mode).name)
+            self.events.emit("speed_limit", airspeed_m_s=self.plan.target_m_s, mode=mode_name(s.custom_mode))
 
     async def restore(self) -> None:
         """Cruise again (the flight is over, or pathguard stops). Outside AUTO and GUIDED the mode change
@@ -67,5 +67,4 @@ class SpeedGovernor:
                 log.warning("speed_restore_failed", error=str(exc))
                 return
             by = "DO_CHANGE_SPEED -2"
-        self.events.emit("speed_restored", airspeed_m_s=self.plan.cruise_m_s, by=by,
-                         mode=PlaneMode(mode).name if mode in PlaneMode._value2member_map_ else mode)
+        self.events.emit("speed_restored", airspeed_m_s=self.plan.cruise_m_s, by=by, mode=mode_name(mode))

@@ -32,7 +32,7 @@ from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reroute import heading_vector, plan_reroute
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError
-from pathguard.link.missions import build_mission_items
+from pathguard.link.missions import build_mission_items, with_home_passes
 from pathguard.link.state import PlaneMode, VehicleState
 from pathguard.link.surfaces import SurfaceCommand
 from pathguard.logs import get_logger
@@ -177,12 +177,8 @@ class DecisionTask:
         to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
         (a waypoint over Home, then NAV_RETURN_TO_LAUNCH)."""
         head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
-        if takeoff and self.cfg.mission.start_at_home:
-            head.append(Leg("home", (0.0, 0.0)))
-        # Before the RTL, a waypoint over Home: ArduPlane tracks that leg's line (RTL flies direct from
-        # wherever the turn at the last TP ends, 15-20 m off the planned line).
-        tail = [Leg("home", (0.0, 0.0))] if self.cfg.mission.return_home == "rtl" else []
-        return [*head, *legs, *tail, Leg("return", (0.0, 0.0))]
+        tour = with_home_passes(legs, Leg("home", (0.0, 0.0)), self.cfg.mission, takeoff=takeoff)
+        return [*head, *tour, Leg("return", (0.0, 0.0))]
 
     # ------------------------------------------------------------------ start-up
     async def start_mission(self) -> None:
@@ -350,8 +346,7 @@ class DecisionTask:
         plan = self.plan
         self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
             plan is not None and self._auto_seq is not None and self._auto_seq >= len(plan.legs) - 1))
-        end_of_mission_rtl = self._mission_rtl
-        if (after in PILOT_MODES and after != self._commanded_mode and not end_of_mission_rtl
+        if (after in PILOT_MODES and after != self._commanded_mode and not self._mission_rtl
                 and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
             self.standing_down = True
             self._cancel_flow()
@@ -517,6 +512,10 @@ class DecisionTask:
             # short mission that ArduPlane takes in a few 50 Hz loops, verified and flown in AUTO; the
             # whole route follows (the SGA one, or NN's if the worker has none) with the same first items.
             head = self._head_plan(nn_plan)
+
+            def only_head_flies() -> bool:  # ... and the whole route is still to follow
+                return self.plan is head and head is not nn_plan and epoch == self.epoch
+
             nn_active = await self._activate(head)
             if epoch != self.epoch:  # a newer situation arrived during the upload: its flow flies, not this
                 self.events.emit("plan_discarded", source="nn", epoch=epoch, current=self.epoch)
@@ -537,7 +536,7 @@ class DecisionTask:
             if worker_job is not None:
                 wait_s = self.cfg.planner.deadline_s + self.cfg.planner.worker_margin_s
                 done, _ = await asyncio.wait({worker_job}, timeout=wait_s)
-                if not done and nn_active and self.plan is head and head is not nn_plan and epoch == self.epoch:
+                if not done and only_head_flies():
                     await self._extend(nn_plan)
                 sga = await worker_job
             if sga is not None and self.remaining != remaining:
@@ -545,7 +544,7 @@ class DecisionTask:
                 # to them, and its items no longer line up with the mission in force. NN stays.
                 self.events.emit("replan_discarded", epoch=epoch, current=self.epoch, error="TPs reached meanwhile")
                 sga = None
-            if sga is None and nn_active and self.plan is head and head is not nn_plan and epoch == self.epoch:
+            if sga is None and only_head_flies():
                 await self._extend(nn_plan)
             if sga is not None and epoch == self.epoch:
                 sga_plan = RoutePlan(epoch, "sga", tuple(self._with_frame(sga, takeoff=False)))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 from mavsdk.plugins.mission_raw import MissionItem
 
@@ -27,6 +28,7 @@ TAKEOFF_MIN_PITCH_DEG = 12.0  # NAV_TAKEOFF param1 on Plane: minimum climb pitch
 
 # MISSION_ITEM_INT frames that mean the same thing (the _INT spellings are deprecated aliases).
 _SAME_FRAME = {5: 0, 6: 3, 11: 10}
+T = TypeVar("T")
 _FIELDS = ("frame", "command", "autocontinue", "param1", "param2", "param3", "param4", "x", "y", "z",
            "mission_type")
 _PARAM_TOL = 1e-3  # float32 round trip
@@ -104,6 +106,16 @@ def build_mission_items(route: Sequence[Sequence[float]], mission_cfg: MissionCo
         items.append(item(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT, *home_xy,
                           round(mission_cfg.cruise_alt_m, 2), p2=radius))
     return renumber(items)
+
+
+def with_home_passes(route: Sequence[T], home: T, mission_cfg: MissionConfig, *, takeoff: bool) -> list[T]:
+    """The tour as ArduPlane must fly it: over Home first after a takeoff (NAV_TAKEOFF ends 150-200 m out
+    along the takeoff heading, then goes direct to the next item) when ``start_at_home``, and over Home
+    last before the RTL (RTL flies direct from wherever the turn at the last TP ends, 15-20 m off the
+    planned line; a waypoint leg is tracked). ``home`` is Home in whatever form ``route`` holds."""
+    head = [home] if takeoff and mission_cfg.start_at_home else []
+    tail = [home] if mission_cfg.return_home == "rtl" else []
+    return [*head, *route, *tail]
 
 
 def renumber(items: Sequence[MissionItem]) -> list[MissionItem]:

@@ -712,9 +712,7 @@ class Vehicle:
                 self.rcmap = RcMap(*(int(v) for v in values))  # type: ignore[arg-type]
             except ValueError as exc:
                 log.warning("rcmap_invalid", error=str(exc))
-        gcs = await self.read_param("MAV_GCS_SYSID", 0.6)
-        if gcs is None:
-            gcs = await self.read_param("SYSID_MYGCS", 0.6)
+        gcs = await self._param_either("MAV_GCS_SYSID", "SYSID_MYGCS", 1.0)
         if gcs is not None and int(gcs) != self.cfg.gcs_system_id:
             log.warning("gcs_sysid_mismatch", autopilot=int(gcs), configured=self.cfg.gcs_system_id,
                         effect="RC overrides will be ignored by the autopilot")
