@@ -61,24 +61,6 @@ class RunError(Exception):
     """A start-up condition the service cannot meet (no LIDAR readings in time, ...)."""
 
 
-class ListenedEventLog(EventLog):
-    """An ``EventLog`` that also calls listeners synchronously with each event (the runner
-    attaches the tlog tap the moment the link is up, before the next packet arrives)."""
-
-    def __init__(self, path: str | Path | None = None, **kw: Any) -> None:
-        super().__init__(path, **kw)
-        self.listeners: list[Callable[[dict[str, Any]], None]] = []
-
-    def emit(self, kind: str, /, **fields: Any) -> dict[str, Any]:
-        event = super().emit(kind, **fields)
-        for listener in self.listeners:
-            try:
-                listener(event)
-            except Exception as exc:  # a listener must not break the daemon's event path
-                log.exception("event_listener_failed", kind=kind, error=str(exc))
-        return event
-
-
 class TlogTap:
     """Cuts the link's byte chunks into MAVLink packets for a ``TlogWriter``: the tlog format
     stamps every packet, and a chunk may hold several (or part of one, on a UART)."""
@@ -141,7 +123,7 @@ class Runner:
         self.failure: str | None = None
         self.daemon: Daemon | None = None
         self.record: FlightRecord | None = None
-        self.events: ListenedEventLog | None = None
+        self.events: EventLog | None = None
         self.tlog: TlogWriter | None = None
         self.last_status = ""
         self.worker_pid: int | None = None
@@ -336,7 +318,7 @@ class Runner:
         state_dir = state_dir_from_env(cfg.log.state_dir)
         self.record = FlightRecord.open(state_dir, keep=cfg.log.records_keep, max_total_mb=cfg.log.record_max_mb)
         self.tlog = TlogWriter(self.record.tlog_path)
-        self.events = ListenedEventLog(self.record.events_path)
+        self.events = EventLog(self.record.events_path)
         self.events.listeners.append(self._on_event)
         self.events.emit("run_started", config=cfg.source, url=cfg.autopilot.url, lidar=cfg.lidar.driver,
                          ready_when=cfg.service.ready_when, record=str(self.record.folder), pid=os.getpid())

@@ -193,3 +193,21 @@ def test_the_run_leaves_a_flight_record_with_a_readable_tlog(life: Lifetime) -> 
     summary = json.loads((life.record / "summary.json").read_text())
     assert ("SIGTERM", 0, True) == (summary["stop_reason"], summary["exit_code"], summary["ready"])
     assert "run_stopped" == read_events(life.record)[-1]["kind"]
+
+
+def test_the_tlog_holds_each_packet_once(life: Lifetime) -> None:
+    """Every MAVLink packet of the link is written once: no packet follows an identical copy of itself
+    (same source, sequence number, message and bytes), and each autopilot HEARTBEAT sequence number
+    appears once per wrap of the 8-bit counter."""
+    assert life.record is not None
+    conn = mavutil.mavlink_connection(str(life.record / "flight.tlog"))
+    previous, repeats, packets = None, 0, 0
+    while (msg := conn.recv_msg()) is not None:
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_seq(), msg.get_msgId(), bytes(msg.get_msgbuf()))
+        repeats += key == previous
+        packets += 1
+        previous = key
+    assert packets > 100
+    assert 0 == repeats
+    summary = json.loads((life.record / "summary.json").read_text())
+    assert packets == summary["tlog_packets"]

@@ -52,8 +52,12 @@ def test_sigterm_during_a_reflex_override_releases_it_before_exit(tmp_path: Path
             time.sleep(0.3)
             released = _channels(sim.received.last["RC_CHANNELS_OVERRIDE"])
             output = run.output()
+            told = [t.text for t in sim.statustexts if t.compid == 195]
         finally:
             run.kill()
+    # The ground station hears each line once (the event log calls its listeners once per event).
+    assert 1 == told.count("pathguard: mission started"), told
+    assert told and len(told) == len(set(told)), told
     overridden = [i for i, v in enumerate(holding) if v not in (LEAVE, RELEASE)]
     assert overridden, holding
     assert [RELEASE] * len(overridden) == [released[i] for i in overridden]
