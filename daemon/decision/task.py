@@ -34,7 +34,7 @@ from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError
 from pathguard.link.missions import build_mission_items, with_home_passes
 from pathguard.link.state import PlaneMode, VehicleState
-from pathguard.link.surfaces import SurfaceCommand
+from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 from pathguard.logs import get_logger
 from pathguard.planning import plan_route, sga_params_from_config
 from pathguard.report.events import EventLog
@@ -655,7 +655,8 @@ class DecisionTask:
             if override:
                 s = row.surfaces
                 started = asyncio.Event()
-                cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, s.throttle_pct)
+                throttle = throttle_after_change(s.throttle_pct, self.vehicle.state.throttle_pct)
+                cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, throttle)
                 hold = asyncio.get_running_loop().create_task(self._hold_override(cmd, started))
                 self._holds.add(hold)  # outlives this flow: held for REFLEX_S, then released
                 hold.add_done_callback(self._holds.discard)

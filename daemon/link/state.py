@@ -60,6 +60,7 @@ class VehicleState:
     heading_deg: float = NAN
     groundspeed_m_s: float = NAN
     airspeed_m_s: float = NAN
+    throttle_pct: float = NAN  # VFR_HUD's throttle, 0..100
     roll_deg: float = NAN
     pitch_deg: float = NAN
     yaw_deg: float = NAN

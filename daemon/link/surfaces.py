@@ -3,7 +3,8 @@
 A deflection is a stick position: full limit = full stick (aileron +-40 deg, elevator +-30, rudder
 +-30 -> 1000..2000 us around the channel's trim). ArduPilot applies RCn_REVERSED to overrides as
 to radio input, so the stick conventions hold: aileron + rolls right (higher PWM), rudder + yaws
-right, elevator - (= up) pitches up (lower PWM on ArduPilot's pitch channel), throttle 0..100 %.
+right, elevator - (= up) pitches up (lower PWM on ArduPilot's pitch channel), throttle 0..100 %
+(absolute; Table 1's throttle is a change, made absolute from the throttle the autopilot reports).
 Channels come from RCMAP_ROLL/PITCH/YAW/THROTTLE. Every other channel is sent as 65535 ("leave"),
 so the mode channel is never touched; release sends 0 ("back to the radio") on the channels we held.
 """
@@ -46,6 +47,18 @@ class RcMap:
         chans = (self.roll, self.pitch, self.throttle, self.yaw)
         if any(not 1 <= c <= 8 for c in chans) or len(set(chans)) != 4:
             raise ValueError(f"RCMAP channels must be four distinct channels 1..8, found {chans}")
+
+
+TRIM_THROTTLE_PCT = 45.0  # ArduPlane's TRIM_THROTTLE default: the cruise throttle when none is reported
+
+
+def throttle_after_change(change_pct: float, now_pct: float | None) -> float | None:
+    """Absolute throttle for Table 1's change (+5/+10/+20 %) on top of the throttle flown now; no
+    change leaves the throttle to the autopilot (None)."""
+    if change_pct == 0.0:
+        return None
+    base = now_pct if now_pct is not None and 0.0 <= now_pct <= 100.0 else TRIM_THROTTLE_PCT
+    return max(0.0, min(100.0, base + change_pct))
 
 
 def _stick(deg: float, limit: float) -> int:

@@ -491,6 +491,8 @@ class Vehicle:
             values["heading_deg"] = att.yaw_deg % 360.0
         if fw is not None:
             values["airspeed_m_s"] = fw.airspeed_m_s
+            if math.isfinite(fw.throttle_percentage) and 0.0 <= fw.throttle_percentage <= 100.0:
+                values["throttle_pct"] = fw.throttle_percentage
             if "heading_deg" not in values and math.isfinite(fw.heading_deg):
                 values["heading_deg"] = fw.heading_deg
         link_age = self._wire.heartbeat_age_s() if self._wire else math.inf

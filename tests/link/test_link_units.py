@@ -104,3 +104,27 @@ def test_serial_transport_moves_bytes_both_ways() -> None:
         os.close(master)
         os.close(slave)
     assert b"\xfd\x09hello" == b"".join(got)
+
+
+@pytest.mark.parametrize("flown_pct", [30.0, 45.0, 85.0, float("nan")])
+def test_table_1_throttle_is_a_change_on_the_throttle_flown(flown_pct: float) -> None:
+    """For every one of the 32 rows, the throttle PWM is the flown throttle plus the row's change
+    (TRIM_THROTTLE's 45 % when none is reported), clamped to full; a row with no change leaves the
+    throttle channel to the autopilot. A climb never asks for less throttle than is flown."""
+    import math
+
+    from pathguard.decision.table import DecisionTable
+    from pathguard.link.surfaces import TRIM_THROTTLE_PCT, throttle_after_change
+
+    base = TRIM_THROTTLE_PCT if math.isnan(flown_pct) else flown_pct
+    for row in DecisionTable().rows.values():
+        s = row.surfaces
+        cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, throttle_after_change(s.throttle_pct, flown_pct))
+        pwm = command_pwm(cmd, RcMap())
+        if s.throttle_pct == 0.0:
+            assert 3 not in pwm, row
+            continue
+        want = min(100.0, base + s.throttle_pct)
+        assert round(1000 + want * 10) == pwm[3], row
+        if row.decision in ("climb", "sharp_climb"):
+            assert pwm[3] >= round(1000 + base * 10)
