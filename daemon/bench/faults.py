@@ -98,6 +98,9 @@ CASES = (
     Case("upload_reject (every retry)", "upload_reject_all", _verified_upload,
          lambda ev, s: _auto_only_on_verified(ev)),
     Case("upload_reject (timeout)", "upload_timeout", _verified_upload, lambda ev, s: _auto_only_on_verified(ev)),
+    Case("upload_reject (LOITER)", "upload_loiter", lambda ev, t: _first(ev, "plan_active", t),
+         lambda ev, s: _auto_only_on_verified(ev) and not _first(ev, "stand_down")
+         and bool(_first(ev, "upload_failed_loiter"))),
     Case("autopilot_reboot", "autopilot_reboot", lambda ev, t: _first(ev, "resume", t),
          lambda ev, s: s["link"]["reboots"] == 1 and not _first(ev, "stand_down")),
     Case("mode_override (FBWA)", "mode_override", lambda ev, t: _first(ev, "resume", t),

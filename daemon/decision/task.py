@@ -231,7 +231,17 @@ class DecisionTask:
             if result.outcome in ("superseded", "closed") or plan.epoch != self.epoch:
                 return False
             self.upload_retries += 1  # a NACK or a timeout may be passing: once more before giving up
+        if self._link_loitered() and (self._pending is None or self._pending[1] is not None):
+            # The link parked the aircraft in LOITER (AUTO would have flown an unverified mission):
+            # the tick uploads the newest such plan again and resumes AUTO at the item it was flying.
+            seq = self._seq_in(plan, self.plan, self._auto_seq or 1) if self.plan is not None else 1
+            self._pending, self._pending_try_t = (plan, seq), time.monotonic()
+            self.events.emit("upload_failed_loiter", source=plan.source, epoch=plan.epoch, resume_seq=seq)
         return False
+
+    def _link_loitered(self) -> bool:
+        """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""
+        return getattr(self.vehicle, "commanded_mode", None) == PlaneMode.LOITER != self._commanded_mode
 
     # ------------------------------------------------------------------ the loops
     async def run(self) -> None:
@@ -346,7 +356,8 @@ class DecisionTask:
         plan = self.plan
         self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
             plan is not None and self._auto_seq is not None and self._auto_seq >= len(plan.legs) - 1))
-        if (after in PILOT_MODES and after != self._commanded_mode and not self._mission_rtl
+        ours = after in (self._commanded_mode, getattr(self.vehicle, "commanded_mode", None))
+        if (after in PILOT_MODES and not ours and not self._mission_rtl
                 and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
             self.standing_down = True
             self._cancel_flow()
@@ -358,6 +369,8 @@ class DecisionTask:
         # The mission's own RTL home (every TP visited) is still our flight: an obstacle on the way is avoided.
         modes = (PlaneMode.AUTO, PlaneMode.GUIDED, PlaneMode.RTL) if self._mission_rtl else (
             PlaneMode.AUTO, PlaneMode.GUIDED)
+        if self._link_loitered():  # parked by a failed upload, not by a pilot: still our flight
+            modes = (*modes, PlaneMode.LOITER)
         return (not self.standing_down and self.plan is not None and s.armed and s.position_valid
                 and math.isfinite(s.e_m) and s.custom_mode in modes and s.alt_rel_m > 5.0)
 
@@ -548,13 +561,12 @@ class DecisionTask:
                 await self._extend(nn_plan)
             if sga is not None and epoch == self.epoch:
                 sga_plan = RoutePlan(epoch, "sga", tuple(self._with_frame(sga, takeoff=False)))
-                current = self.vehicle.state.mission_current or 1
                 if await self._activate(sga_plan) and epoch != self.epoch:
                     self.events.emit("plan_discarded", source="sga", epoch=epoch, current=self.epoch)
                 elif self.plan is sga_plan:
                     self._pending = None  # the whole NN route is not wanted any more
-                    if nn_active:
-                        await self.vehicle.set_current_item(min(max(1, current), len(sga_plan.legs)))
+                    if nn_active:  # same first items as the NN route: the item flown now stays current
+                        await self._keep_place(sga_plan, sga_plan)
                     else:
                         await self.vehicle.resume_auto(1)
                         self._commanded_mode = PlaneMode.AUTO
@@ -578,10 +590,9 @@ class DecisionTask:
     async def _extend(self, plan: RoutePlan) -> None:
         """Replace the short head mission by the whole route it begins (same first items), keeping the
         item being flown current."""
-        current = self.vehicle.state.mission_current or 1
         if await self._activate(plan) and self.plan is plan:
             self._pending = None
-            await self.vehicle.set_current_item(min(max(1, current), len(plan.legs)))
+            await self._keep_place(plan, plan)
 
     def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
         """Points of the route after the detour: the NN's next TP first, the other TPs, Home last."""
@@ -738,7 +749,8 @@ class DecisionTask:
             self._pending = None
             await self.vehicle.resume_auto(seq)
             self._commanded_mode = PlaneMode.AUTO
-            self.events.emit("nn_active", epoch=plan.epoch, retried=True)
+            self.events.emit("nn_active" if plan.source == "nn" else "plan_active", source=plan.source,
+                             epoch=plan.epoch, retried=True)
 
     async def _resume_after_reboot(self, s: VehicleState) -> None:
         """After an autopilot reboot: once the link has the mission back on board and verified, AUTO again."""
@@ -799,11 +811,22 @@ class DecisionTask:
         plan = self.plan
         alt = self.cfg.mission.cruise_alt_m + raise_m
         legs = [replace(leg, alt_m=alt) for leg in plan.legs if leg.role in ("home", "tp", "temp", "detour")]
-        current = self.vehicle.state.mission_current or 1
-        offset = 1 if plan.legs and plan.legs[0].role == "takeoff" else 0
         new = RoutePlan(plan.epoch, source, tuple(self._with_frame(legs, takeoff=False)))
         if await self._activate(new):
-            await self.vehicle.set_current_item(max(1, min(current - offset, len(new.legs))))
+            await self._keep_place(plan, new)
+
+    @staticmethod
+    def _seq_in(new: RoutePlan, old: RoutePlan, seq: int) -> int:
+        """Item ``seq`` of ``old`` as numbered in ``new`` (the same legs, a takeoff item more or less)."""
+        def offset(p: RoutePlan) -> int:
+            return 1 if p.legs and p.legs[0].role == "takeoff" else 0
+        return max(1, min(seq - offset(old) + offset(new), len(new.legs)))
+
+    async def _keep_place(self, old: RoutePlan, new: RoutePlan) -> None:
+        """After ``new`` replaced ``old`` on board: the item flown now, read after the upload (the
+        aircraft flew on during it; ArduPlane keeps the current index through an upload), stays current."""
+        current = self.vehicle.state.mission_current or 1
+        await self.vehicle.set_current_item(self._seq_in(new, old, current))
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict[str, Any]:

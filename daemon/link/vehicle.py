@@ -127,6 +127,7 @@ class Vehicle:
         self.aircraft = Aircraft()  # read from the autopilot by read_aircraft()
         self.last_verified_mission: tuple[MissionItem, ...] | None = None
         self.mission_on_vehicle_verified = False
+        self.commanded_mode: int | None = None  # the last mode set_mode() asked for
         self.statustexts: list[tuple[int, str]] = []
         self._statustext_count = 0
         self.rtt_s = 0.05
@@ -761,6 +762,9 @@ class Vehicle:
         """DO_SET_MODE, confirmed only when the autopilot's HEARTBEAT shows the mode."""
         if self._state.custom_mode == custom_mode:
             return
+        # Before it is sent: the HEARTBEAT that shows the mode may be read before this call returns,
+        # and whoever watches for a pilot's mode change must know this one was pathguard's own.
+        self.commanded_mode = custom_mode
         await self._command_long(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                  custom_mode)
         await self._confirm_mode(custom_mode, timeout_s, f"set_mode({mode_name(custom_mode)})")
