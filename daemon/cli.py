@@ -9,7 +9,7 @@ import sys
 from pathguard import __version__
 from pathguard.commands import COMMANDS
 from pathguard.errors import InputError, NotAvailableError
-from pathguard.logs import LEVELS, STDERR, STDOUT, configure_logging, get_logger
+from pathguard.logs import LEVELS, STDERR, STDOUT, configure_logging, flush_logs, get_logger
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     # Commands that print results keep stdout for them; daemons log to stdout (journald).
     stream = STDOUT if getattr(module, "LOGS_TO_STDOUT", False) else STDERR
     args._log_stream = stream
-    configure_logging(args.log_level or "info", stream=stream)
+    configure_logging(args.log_level or "info", stream=stream, queued=True)
     log = get_logger("cli")
     try:
         return int(module.main(args) or 0)
@@ -54,3 +54,5 @@ def main(argv: list[str] | None = None) -> int:
         log.exception("command_failed", command=args.command, error=str(exc))
         sys.stderr.write(f"pathguard {args.command}: failed: {exc}\n")
         return EXIT_FAILURE
+    finally:
+        flush_logs()

@@ -1,4 +1,7 @@
-"""structlog set up once: JSON lines when not on a TTY (journald), console lines on a TTY."""
+"""structlog set up once: JSON lines when not on a TTY (journald), console lines on a TTY.
+
+A daemon logs through a writer thread (``queued=True``): a journal or terminal that reads slowly
+never holds the event loop, and a line that cannot be written is counted, not raised."""
 
 from __future__ import annotations
 
@@ -7,6 +10,8 @@ import sys
 from typing import Literal
 
 import structlog
+
+from pathguard.writer_thread import WriterThread
 
 LEVELS = ("debug", "info", "warning", "error", "critical")
 LogFormat = Literal["auto", "json", "console"]
@@ -30,10 +35,45 @@ class CurrentStream:
 
 
 STDOUT, STDERR = CurrentStream("stdout"), CurrentStream("stderr")
+_writers: dict[int, WriterThread] = {}  # per stream, for queued logging
 
 
-def configure_logging(level: str = "info", fmt: LogFormat = "auto", stream=None) -> None:
-    """Configure structlog for the process; safe to call again (the last call wins)."""
+class QueuedLogger:
+    """structlog's logger end for ``queued`` logging: each rendered line goes to the stream's writer thread."""
+
+    def __init__(self, writer: WriterThread) -> None:
+        self._writer = writer
+
+    def msg(self, message: str) -> None:
+        self._writer.write(message + "\n")
+
+    log = debug = info = warn = warning = error = critical = exception = fatal = failure = msg
+
+
+def _queued_factory(stream) -> structlog.typing.WrappedLogger:
+    writer = _writers.get(id(stream))
+    if writer is None:
+        writer = _writers[id(stream)] = WriterThread(stream, name="log")
+    logger = QueuedLogger(writer)
+    return lambda *args: logger
+
+
+def flush_logs(timeout_s: float = 2.0) -> None:
+    """Wait until every queued log line is written (before exit, or before reading a stream)."""
+    for writer in list(_writers.values()):
+        writer.flush(timeout_s)
+
+
+_queued = False
+
+
+def configure_logging(level: str = "info", fmt: LogFormat = "auto", stream=None, *, queued: bool | None = None) -> None:
+    """Configure structlog for the process; safe to call again (the last call wins; ``queued``
+    None keeps what the last call chose)."""
+    global _queued
+    if queued is not None:
+        _queued = queued
+    queued = _queued
     stream = stream if stream is not None else STDERR
     use_console = fmt == "console" or (fmt == "auto" and getattr(stream, "isatty", lambda: False)())
     renderer: structlog.typing.Processor = (
@@ -48,7 +88,7 @@ def configure_logging(level: str = "info", fmt: LogFormat = "auto", stream=None)
             renderer,
         ],
         wrapper_class=structlog.make_filtering_bound_logger(logging.getLevelNamesMapping()[level.upper()]),
-        logger_factory=structlog.PrintLoggerFactory(file=stream),
+        logger_factory=_queued_factory(stream) if queued else structlog.PrintLoggerFactory(file=stream),
         cache_logger_on_first_use=False,
     )
 

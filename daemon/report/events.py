@@ -1,6 +1,8 @@
 """The event log: every decision, reroute, replan, upload and fault, as JSON lines.
 
-One writer for the daemon; tests (and the harness) await events by kind. Events carry the
+One writer for the daemon; tests (and the harness) await events by kind. The file is written by
+a thread (``WriterThread``): a slow or full card never holds the event loop, and a failed write
+is counted (``write_errors``) and logged once, never raised into the decision path. Events carry the
 monotonic time since the log opened (``t_s``) and, when a clock is given (the simulator's),
 that clock too (``sim_t_s``).
 """
@@ -8,6 +10,7 @@ that clock too (``sim_t_s``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import time
 from collections import Counter
@@ -16,6 +19,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from pathguard.logs import get_logger
+from pathguard.writer_thread import WriterThread
 
 log = get_logger("events")
 
@@ -25,6 +29,8 @@ class EventLog:
                  keep: int = 100_000) -> None:
         # Held open for the daemon's lifetime; close() releases it.
         self._file: TextIO | None = Path(path).open("a", encoding="utf-8") if path else None  # noqa: SIM115
+        self._writer = WriterThread(self._file, name="events", on_error=self._write_failed) if self._file else None
+        self._told_error = False
         self._t0 = time.monotonic()
         self._clock = clock
         self._keep = keep
@@ -43,8 +49,8 @@ class EventLog:
         self.counts[kind] += 1
         if len(self.events) < self._keep:
             self.events.append(event)
-        if self._file is not None:
-            self._file.write(json.dumps(event, default=_jsonable) + "\n")
+        if self._writer is not None:
+            self._writer.write(json.dumps(event, default=_jsonable) + "\n")
         log.info(kind, **{k: v for k, v in fields.items() if not isinstance(v, list | dict)})
         for listener in list(self.listeners):
             try:
@@ -77,13 +83,27 @@ class EventLog:
             if entry in self._waiters:
                 self._waiters.remove(entry)
 
+    @property
+    def write_errors(self) -> int:
+        return self._writer.errors if self._writer is not None else 0
+
+    def _write_failed(self, exc: BaseException) -> None:
+        if not self._told_error:  # once: a full card fails every write after it
+            self._told_error = True
+            log.error("event_log_write_failed", error=f"{type(exc).__name__}: {exc}")
+
     def flush(self) -> None:
-        if self._file is not None:
-            self._file.flush()
+        """Returns once every event so far is in the file (or counted as failed)."""
+        if self._writer is not None:
+            self._writer.flush()
 
     def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
         if self._file is not None:
-            self._file.close()
+            with contextlib.suppress(OSError):  # the buffered tail of a full card
+                self._file.close()
             self._file = None
 
 

@@ -1,7 +1,7 @@
 """The SGA worker: a separate process that replans, and its asyncio client.
 
-The event loop never runs planner code. The client sends one job at a time over a pipe and
-reads the answer when the pipe's fd turns readable. Every job carries an epoch; a shared
+The event loop never runs planner code, nor waits on the pipe: the client sends one job at a time,
+and a reader thread hands each answer to the loop whole. Every job carries an epoch; a shared
 counter holds the newest epoch so the worker abandons a superseded job at its next cancel
 check (at least once per generation). A worker that dies, or stays silent past its deadline
 plus a margin, is killed and restarted; the caller keeps flying its NN route meanwhile.
@@ -14,6 +14,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -56,16 +57,26 @@ class PlanResult:
     error: str = ""
 
 
+def lower_priority(steps: int) -> str | None:
+    """Add ``steps`` to this process's niceness (setpriority(2): the call systemd's
+    SystemCallFilter must allow); the error, if the kernel or a seccomp filter refused."""
+    try:
+        now = os.getpriority(os.PRIO_PROCESS, 0)
+        os.setpriority(os.PRIO_PROCESS, 0, min(19, now + steps))
+    except OSError as exc:
+        return f"setpriority: {exc.strerror or exc}"
+    return None
+
+
 def _worker_main(conn, newest_epoch) -> None:
     """Process entry point: answer jobs until the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the daemon owns Ctrl-C and stops us itself
-    with contextlib.suppress(OSError):
-        os.nice(WORKER_NICE)  # planning is background work: the event loop wins every contended core
+    nice_error = lower_priority(WORKER_NICE)  # background work: the event loop wins every contended core
     # A spawned process starts with structlog's defaults (stdout): keep stdout for the parent.
     configure_logging("warning")
     from pathguard.planning import plan_route  # imported here: the parent never pays for it
 
-    conn.send(("ready", os.getpid()))
+    conn.send(("ready", os.getpid(), nice_error))
     while True:
         try:
             job: PlanJob = conn.recv()
@@ -94,6 +105,11 @@ def _worker_main(conn, newest_epoch) -> None:
             return
 
 
+@dataclass(frozen=True)
+class _Closed:
+    error: BaseException
+
+
 class WorkerUnavailable(RuntimeError):
     """The worker died or hung; the job was abandoned and the worker restarted."""
 
@@ -110,6 +126,9 @@ class PlannerWorker:
         self._lock = asyncio.Lock()
         self.restarts = 0
         self.jobs = 0
+        self.nice_error: str | None = None  # why the worker could not lower its priority, if it could not
+        self._reader: threading.Thread | None = None
+        self._inbox: asyncio.Queue | None = None
 
     @property
     def pid(self) -> int | None:
@@ -123,10 +142,21 @@ class PlannerWorker:
         await asyncio.to_thread(proc.start)
         child.close()
         self._proc, self._conn = proc, parent
-        hello = await self._recv(STARTUP_TIMEOUT_S)
+        self._start_reader(parent)
+        try:
+            hello = await self._recv(STARTUP_TIMEOUT_S)
+        except (TimeoutError, EOFError, OSError) as exc:
+            await self.stop()
+            raise WorkerUnavailable(f"planner worker did not start within {STARTUP_TIMEOUT_S:g} s: "
+                                    f"{type(exc).__name__}") from None
         if not (isinstance(hello, tuple) and hello[0] == "ready"):
+            await self.stop()
             raise WorkerUnavailable(f"planner worker did not start: {hello!r}")
-        log.info("worker_started", pid=proc.pid)
+        self.nice_error = hello[2] if len(hello) > 2 else None
+        if self.nice_error is not None:
+            log.warning("worker_not_niced", pid=proc.pid, error=self.nice_error,
+                        hint="allow setpriority in the unit's SystemCallFilter")
+        log.info("worker_started", pid=proc.pid, niced=self.nice_error is None)
 
     def supersede(self, epoch: int) -> None:
         """Tell a running job that the situation changed: it stops at its next cancel check."""
@@ -153,20 +183,38 @@ class PlannerWorker:
                 self._newest.value = -1
                 raise
 
-    async def _recv(self, timeout_s: float) -> Any:
+    def _start_reader(self, conn: Any) -> None:
+        """A thread reads the pipe: a large result (or one the worker is still writing) never holds
+        the loop; each message reaches the loop whole, through a queue."""
         loop = asyncio.get_running_loop()
-        conn = self._conn
-        if conn.poll():
-            return conn.recv()
-        ready = loop.create_future()
-        loop.add_reader(conn.fileno(), lambda: ready.done() or ready.set_result(None))
-        try:
-            await asyncio.wait_for(ready, timeout_s)
-        finally:
-            loop.remove_reader(conn.fileno())
-        return conn.recv()
+        queue: asyncio.Queue = asyncio.Queue()
+        self._inbox = queue
+
+        def put(item: Any) -> None:
+            with contextlib.suppress(RuntimeError):  # the loop has closed: nobody waits any more
+                loop.call_soon_threadsafe(queue.put_nowait, item)
+
+        def read() -> None:
+            while True:
+                try:
+                    put(conn.recv())
+                except (EOFError, OSError) as exc:
+                    put(_Closed(exc))
+                    return
+
+        self._reader = threading.Thread(target=read, name="pathguard-planner-pipe", daemon=True)
+        self._reader.start()
+
+    async def _recv(self, timeout_s: float) -> Any:
+        item = await asyncio.wait_for(self._inbox.get(), timeout_s)
+        if isinstance(item, _Closed):
+            self._inbox.put_nowait(item)  # every later read sees it too
+            raise EOFError(f"planner worker pipe closed: {item.error!r}")
+        return item
 
     async def _restart(self, reason: str) -> None:
+        """Stop and start again; a start that fails or times out is ``WorkerUnavailable`` (the caller's
+        NN fallback), never a stray TimeoutError."""
         log.warning("worker_restart", reason=reason, pid=self.pid)
         await self.stop()
         self.restarts += 1
@@ -179,14 +227,16 @@ class PlannerWorker:
                 os.kill(self._proc.pid, signal.SIGKILL)
 
     async def stop(self) -> None:
-        proc, conn = self._proc, self._conn
-        self._proc = self._conn = None
-        if conn is not None:
-            conn.close()
+        proc, conn, reader = self._proc, self._conn, self._reader
+        self._proc = self._conn = self._reader = None
         if proc is not None:
             if proc.is_alive():
                 proc.kill()
             await asyncio.to_thread(proc.join, 2.0)
+        if reader is not None:  # the worker's end closed with it: the reader sees EOF and ends
+            await asyncio.to_thread(reader.join, 2.0)
+        if conn is not None and (reader is None or not reader.is_alive()):
+            conn.close()  # not under a thread still reading it (its fd number could be reused)
 
     async def __aenter__(self) -> PlannerWorker:
         await self.start()

@@ -27,7 +27,6 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -35,7 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pathguard.configuration import Config, load_config
 from pathguard.drivers.base import LidarDriver
 from pathguard.errors import InputError
-from pathguard.logs import configure_logging, get_logger
+from pathguard.logs import configure_logging, flush_logs, get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
@@ -201,6 +200,7 @@ class Runner:
         for closing in (self.tlog, self.events):
             with contextlib.suppress(Exception):
                 closing.close()
+        flush_logs(0.5)
         os._exit(EXIT_OK if self.failure is None else EXIT_FAILURE)
 
     def close(self) -> None:
@@ -306,7 +306,7 @@ class Runner:
         last_rotate = time.monotonic()
         while True:
             await asyncio.sleep(FLUSH_PERIOD_S)
-            self.events.flush()
+            await asyncio.to_thread(self.events.flush)  # the writer thread writes; this only waits for it
             if time.monotonic() - last_rotate >= ROTATE_PERIOD_S:
                 last_rotate = time.monotonic()
                 await asyncio.to_thread(self.record.rotate)
@@ -390,6 +390,7 @@ class Runner:
             "completed": bool(d is not None and d.completed.is_set()),
             **(d.summary() if d is not None else {}),
             "tlog_packets": self.tlog.packets if self.tlog is not None else 0,
+            "event_write_errors": self.events.write_errors if self.events is not None else 0,
             "events": dict(self.events.counts) if self.events is not None else {},
         }
 

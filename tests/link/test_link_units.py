@@ -119,7 +119,8 @@ def test_table_1_throttle_is_a_change_on_the_throttle_flown(flown_pct: float) ->
     base = TRIM_THROTTLE_PCT if math.isnan(flown_pct) else flown_pct
     for row in DecisionTable().rows.values():
         s = row.surfaces
-        cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, throttle_after_change(s.throttle_pct, flown_pct))
+        throttle = throttle_after_change(s.throttle_pct, flown_pct)
+        cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, throttle)
         pwm = command_pwm(cmd, RcMap())
         if s.throttle_pct == 0.0:
             assert 3 not in pwm, row

@@ -103,3 +103,55 @@ async def test_a_slow_answer_is_waited_for_and_a_cancelled_one_comes_at_once():
         result = await worker.plan(job(3, n=10, deadline_s=0.1))
     assert result.ok and 3 == result.epoch and time.monotonic() - t1 < 2.0
     assert 0 == worker.restarts
+
+
+async def test_a_restart_that_times_out_is_worker_unavailable(monkeypatch):
+    """The worker dies and its replacement does not say ready in time: the caller gets
+    WorkerUnavailable (its NN fallback), not a TimeoutError from inside the restart."""
+    from pathguard.service import planner_worker
+
+    async with PlannerWorker(margin_s=2.0) as worker:
+        worker.kill()
+        monkeypatch.setattr(planner_worker, "STARTUP_TIMEOUT_S", 0.0)
+        with pytest.raises(WorkerUnavailable):
+            await worker.plan(job(1))
+        monkeypatch.setattr(planner_worker, "STARTUP_TIMEOUT_S", 30.0)
+        assert (await worker.plan(job(2))).ok  # the next job starts a worker that answers
+
+
+async def test_a_half_written_answer_never_holds_the_event_loop():
+    """An answer whose bytes are still arriving is read off the loop: timers keep firing while the
+    pipe holds a partial message, and the whole message arrives once the rest is written."""
+    import multiprocessing as mp
+    import os
+    import pickle
+    import struct
+
+    worker = PlannerWorker(margin_s=1.0)
+    ours, theirs = mp.Pipe(duplex=True)
+    worker._start_reader(ours)
+    payload = pickle.dumps(("answer", "x" * 200_000))
+    header = struct.pack("!i", len(payload))
+    ticks = 0
+
+    async def ticker() -> None:
+        nonlocal ticks
+        while True:
+            await asyncio.sleep(0.01)
+            ticks += 1
+
+    async def write_later() -> None:
+        await asyncio.to_thread(os.write, theirs.fileno(), header + payload[:1000])
+        await asyncio.sleep(0.5)
+        await asyncio.to_thread(os.write, theirs.fileno(), payload[1000:])
+
+    counting = asyncio.create_task(ticker())
+    writing = asyncio.create_task(write_later())
+    got = await worker._recv(5.0)
+    counting.cancel()
+    await writing
+    assert ("answer", "x" * 200_000) == got
+    assert ticks >= 25  # ~50 in the half second the message was incomplete
+    theirs.close()
+    await worker.stop()
+    ours.close()

@@ -17,7 +17,7 @@ from pathguard.service import install
 from pathguard.service.install import install_service, render_unit
 
 PATHGUARD = Path(sys.executable).parent / "pathguard"
-MAX_EXPOSURE = 1.5
+MAX_EXPOSURE = 1.6  # 1.5 before setpriority was allowed back (0.2 of @resources: the worker lowers its priority)
 needs_analyze = pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze not installed")
 
 
@@ -71,7 +71,7 @@ def test_systemd_analyze_verify_is_clean(tmp_path: Path) -> None:
 
 @needs_analyze
 def test_systemd_analyze_security_exposure_is_ok(tmp_path: Path) -> None:
-    """`systemd-analyze security --offline=yes` rates the unit's exposure at most 1.5 (OK)."""
+    """`systemd-analyze security --offline=yes` rates the unit's exposure at most 1.6 (OK)."""
     proc = subprocess.run(["systemd-analyze", "security", "--offline=yes", str(_rendered(tmp_path))],
                           capture_output=True, text=True, timeout=60)
     match = re.search(r"Overall exposure level for pathguard\.service: (\d+\.\d+) (\w+)", proc.stdout)
@@ -105,3 +105,49 @@ def test_numpy_and_mavsdk_work_under_memory_deny_write_execute() -> None:
     assert 0 == proc.returncode, proc.stderr
     result = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("{")))
     assert {"wx_mmap_errno": 1, "numpy": 1.5, "ctypes_callback": 42, "mavsdk_autopilot_found": True} == result
+
+
+def _filter_denies(unit_text: str, group_members: dict[str, set[str]]) -> set[str]:
+    """System calls among ``group_members``' groups that the unit's SystemCallFilter= lines deny,
+    as systemd merges them: the first line sets allow-list mode, later `~` lines remove, later
+    plain lines add back."""
+    denied: set[str] = set()
+    for value in _service_section(unit_text).get("SystemCallFilter", []):
+        invert = value.startswith("~")
+        names: set[str] = set()
+        for word in value.lstrip("~").split():
+            names |= group_members.get(word, {word} if not word.startswith("@") else set())
+        denied = denied | names if invert else denied - names
+    return denied
+
+
+def _group(name: str) -> set[str]:
+    proc = subprocess.run(["systemd-analyze", "syscall-filter", name], capture_output=True, text=True, timeout=30)
+    return {ln.strip() for ln in proc.stdout.splitlines()[1:] if ln.strip() and not ln.strip().startswith("#")}
+
+
+@needs_analyze
+@pytest.mark.parametrize("unit", ["shipped", "setpriority denied"])
+def test_the_planner_worker_is_niced_under_the_units_system_call_filter(tmp_path: Path, unit: str) -> None:
+    """The worker runs under seccomp rules that deny what the unit's SystemCallFilter denies of
+    @privileged and @resources (EPERM, as SystemCallErrorNumber=): with the shipped unit it is
+    niced WORKER_NICE below the daemon; with setpriority denied it is not, and says why."""
+    from pathguard.service.planner_worker import WORKER_NICE
+
+    text = render_unit(PATHGUARD)
+    if unit != "shipped":
+        text = text.replace("SystemCallFilter=setpriority\n", "")
+    denied = _filter_denies(text, {g: _group(g) for g in ("@privileged", "@resources")})
+    assert ("setpriority" in denied) == (unit != "shipped")
+    probe = Path(__file__).with_name("resources_probe.py")
+    proc = subprocess.run([sys.executable, str(probe), json.dumps(sorted(denied))], capture_output=True, text=True,
+                          timeout=90)
+    if proc.returncode == 3:
+        pytest.skip("libseccomp not available")
+    assert 0 == proc.returncode, proc.stderr[-3000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    if unit == "shipped":
+        assert (min(19, got["daemon_nice"] + WORKER_NICE), None) == (got["worker_nice"], got["nice_error"])
+    else:
+        assert got["daemon_nice"] == got["worker_nice"]
+        assert "setpriority" in got["nice_error"]

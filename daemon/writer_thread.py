@@ -1,0 +1,106 @@
+"""Writes that never block the event loop and never raise into it.
+
+A log line or an event is handed to a thread that owns the file (or stream) and writes it; the
+caller only appends to a bounded queue. A full card (ENOSPC), a stream nobody reads, a closed
+file: counted and remembered, never an exception on the loop, and the writes after it are tried
+again (space may come back). When the queue is full the oldest pending lines are dropped and
+counted, so memory stays bounded however long the sink stalls.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import threading
+import weakref
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+MAX_PENDING = 50_000  # lines; at ~200 bytes each, ~10 MB at most while a sink stalls
+_live: weakref.WeakSet[WriterThread] = weakref.WeakSet()
+
+
+class WriterThread:
+    """One sink (anything with ``write`` and ``flush``), written by its own daemon thread."""
+
+    def __init__(self, sink: Any, *, name: str = "writer", max_pending: int = MAX_PENDING,
+                 on_error: Callable[[BaseException], None] | None = None) -> None:
+        self.sink = sink
+        self.name = name
+        self.errors = 0
+        self.dropped = 0
+        self.last_error: str | None = None
+        self._on_error = on_error
+        self._pending: deque[str | threading.Event] = deque()
+        self._max = max_pending
+        self._cond = threading.Condition()
+        self._closed = False
+        self._thread: threading.Thread | None = None
+        _live.add(self)
+
+    def write(self, text: str) -> None:
+        """Queue ``text``; returns at once."""
+        with self._cond:
+            if self._closed:
+                return
+            if len(self._pending) >= self._max:
+                self._pending.popleft()
+                self.dropped += 1
+            self._pending.append(text)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name=f"pathguard-{self.name}", daemon=True)
+                self._thread.start()
+            self._cond.notify()
+
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Wait (up to ``timeout_s``) until everything queued so far is written and flushed."""
+        with self._cond:
+            if self._thread is None or self._closed:
+                return True
+            done = threading.Event()
+            self._pending.append(done)
+            self._cond.notify()
+        return done.wait(timeout_s)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Write what is queued, then stop the thread (the sink itself stays open: its owner closes it)."""
+        self.flush(timeout_s)
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._pending and not self._closed:
+                    self._cond.wait()
+                if not self._pending and self._closed:
+                    return
+                batch = list(self._pending)
+                self._pending.clear()
+            lines = [b for b in batch if isinstance(b, str)]
+            if lines:
+                self._write("".join(lines))
+            for marker in batch:
+                if isinstance(marker, threading.Event):
+                    marker.set()
+
+    def _write(self, text: str) -> None:
+        try:
+            self.sink.write(text)
+            self.sink.flush()
+        except (OSError, ValueError) as exc:  # ENOSPC, EIO, a closed file
+            self.errors += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            if self._on_error is not None:
+                with contextlib.suppress(Exception):  # an error report must not end the writer
+                    self._on_error(exc)
+
+
+@atexit.register
+def _drain_all() -> None:
+    for writer in list(_live):
+        writer.flush(1.0)
