@@ -52,3 +52,10 @@ class NotAvailableError(PathguardError):
 def found_expected(value: object, expected: str) -> str:
     """The standard phrasing of a type or range error."""
     return f"found {value!r}, expected {expected}"
+
+
+def first_cause(exc: BaseException) -> BaseException:
+    """The error a TaskGroup wrapped (its first leaf), or ``exc`` itself: what a person should read."""
+    while isinstance(exc, BaseExceptionGroup) and exc.exceptions:
+        exc = exc.exceptions[0]
+    return exc

@@ -31,7 +31,7 @@ from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, rou
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reroute import heading_vector, plan_reroute
 from pathguard.decision.table import DecisionTable, Row
-from pathguard.link.errors import LinkError
+from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import build_mission_items, with_home_passes
 from pathguard.link.state import PlaneMode, VehicleState
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
@@ -208,7 +208,11 @@ class DecisionTask:
         plan = RoutePlan(self.epoch, "initial", tuple(self._with_frame(legs, takeoff=self.cfg.mission.takeoff)))
         self.events.emit("plan", source="initial", algorithm=source, order=[self.labels[i - 1] for i in order[1:]],
                          length_m=round(float(length_m), 1))
-        await self._activate(plan, takeoff=self.cfg.mission.takeoff)
+        if not await self._activate(plan, takeoff=self.cfg.mission.takeoff):
+            # Nothing verified is in force: no "ready", no AUTO; the service fails and is restarted.
+            last = self.events.of_kind("upload")[-1:] or [{}]
+            raise MissionError(f"start_mission(): the mission could not be verified on the autopilot "
+                               f"(last upload: {last[0].get('outcome', 'none')})")
         self.initial_plan = plan
         if self.autostart:
             await self.vehicle.start_mission(1)

@@ -50,6 +50,14 @@ def distance_orientation(azimuth_deg: float, elevation_deg: float) -> int:
     return round((azimuth_deg % 360.0) / 45.0) % 8
 
 
+def along_orientation(distance_m: float, elevation_deg: float) -> float:
+    """A slanted beam's range as the distance along the orientation it is sent as: the vertical
+    component for up/down (ArduPilot reads orientation 25 as height above what is below), the
+    horizontal one otherwise. A 45-degree down beam seeing ground 40 m away says 28 m below."""
+    e = math.radians(elevation_deg)
+    return distance_m * (abs(math.sin(e)) if abs(elevation_deg) >= 45.0 else math.cos(e))
+
+
 @dataclass(frozen=True)
 class MissionTargets:
     """The TPs to fly, as geodetic points (placed into the autopilot's Home frame on connect)."""
@@ -190,14 +198,17 @@ class Daemon:
         """DISTANCE_SENSOR per sector, so ArduPilot logs the ranges and a GCS can show them."""
         sectors = self.cfg.lidar.sectors
         orientation = {name: distance_orientation(s.azimuth_deg, s.elevation_deg) for name, s in sectors.items()}
+        max_m = {name: along_orientation(self.cfg.lidar.max_range_m, s.elevation_deg) for name, s in sectors.items()}
         while True:
             await asyncio.sleep(DISTANCE_SENSOR_PERIOD_S)
             sweep = self.reader.sweep
             for name, o in orientation.items():
                 sector = sweep[name]
                 if sector.valid:
+                    r = sector.range_m
+                    r = along_orientation(r, sectors[name].elevation_deg) if r is not None and math.isfinite(r) else r
                     with contextlib.suppress(Exception):
-                        vehicle.send_distance_sensor(o, sector.range_m, max_m=self.cfg.lidar.max_range_m)
+                        vehicle.send_distance_sensor(o, r, max_m=max_m[name])
 
     async def _health(self) -> None:
         while True:

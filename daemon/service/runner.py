@@ -33,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pathguard.configuration import Config, load_config
 from pathguard.drivers.base import LidarDriver
-from pathguard.errors import InputError
+from pathguard.errors import InputError, first_cause
 from pathguard.logs import configure_logging, flush_logs, get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
@@ -357,6 +357,7 @@ class Runner:
     def _finish(self) -> int:
         task = self._daemon_task
         error = None if task.cancelled() else task.exception()
+        error = first_cause(error) if error is not None else None
         if error is not None and self.failure is None:
             self.failure = f"{type(error).__name__}: {error}"
             log.error("daemon_failed", error=self.failure)

@@ -30,6 +30,7 @@ from pathguard.drivers.factory import with_pose_telemetry
 from pathguard.drivers.home_world import HomeWorld
 from pathguard.drivers.sim_lidar import SimLidar
 from pathguard.drivers.telemetry_pose import PoseSample, TelemetryPose, sample_of
+from pathguard.errors import first_cause
 from pathguard.logs import get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
@@ -230,8 +231,9 @@ class SimFlight:
         try:
             await self.daemon.run(self._stop)
         except Exception as exc:
-            log.exception("daemon_failed", error=str(exc))
-            self.events.emit("daemon_failed", error=f"{type(exc).__name__}: {exc}")
+            cause = first_cause(exc)
+            log.exception("daemon_failed", error=str(cause))
+            self.events.emit("daemon_failed", error=f"{type(cause).__name__}: {cause}")
             raise
 
     async def finished(self, timeout_s: float | None = None) -> bool:

@@ -277,3 +277,16 @@ async def test_a_new_obstacle_while_a_replan_runs_cancels_it_and_the_newest_repl
     assert newer, "the replan of the newer situation flew"
     assert 0 == summary["worker_restarts"] and not h.of_kind("worker_failed")
     assert newest_epoch_flies(h.events)
+
+
+async def test_an_initial_mission_that_never_verifies_fails_the_start(tmp_path):
+    """Every upload of the first mission NACKed: the daemon never says ready nor arms, and fails with
+    an error naming the outcome (the service manager restarts it) instead of flying nothing."""
+    async with SimHarness(Path(FAULTS).parent / "no_obstacle.toml", speedup=SPEEDUP, out_dir=tmp_path) as h:
+        h.sim.reject_mission_item(1, count=1000)
+        assert not await h.finished(timeout=60)
+        failed = h.of_kind("daemon_failed")
+        armed = h.sim.truth.armed
+    assert 1 == len(failed) and "could not be verified" in failed[0]["error"] and "rejected" in failed[0]["error"]
+    assert [] == h.of_kind("ready") == h.of_kind("mission_started")
+    assert not armed
