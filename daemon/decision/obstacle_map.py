@@ -93,6 +93,17 @@ class ObstacleMap:
         obstacle.x_m, obstacle.y_m = float(centre[0]), float(centre[1])
         obstacle.radius_m = max(self.nominal_radius_m, spread)
 
+    def restore(self, saved: list[dict[str, float]], now_s: float) -> list[Obstacle]:
+        """Obstacles from ``as_dict()`` records (a restart in flight), seen last at ``now_s``."""
+        out = []
+        for d in saved:
+            o = Obstacle(int(d["id"]), float(d["x_m"]), float(d["y_m"]), float(d["radius_m"]), float(d["base_m"]),
+                         float(d["top_m"]), now_s, now_s, n_hits=int(d.get("hits", 0)))
+            self._obstacles[o.id] = o
+            self._next_id = max(self._next_id, o.id + 1)
+            out.append(o)
+        return out
+
     def expire(self, now_s: float) -> list[Obstacle]:
         """Forget obstacles not seen for ``ttl_s``; gives the ones forgotten."""
         gone = [o for o in self._obstacles.values() if now_s - o.last_seen_s > self.ttl_s]

@@ -30,9 +30,17 @@ from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, route_blocked
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reroute import heading_vector, plan_reroute
+from pathguard.decision.resume import (
+    STATE_VERSION,
+    mission_fingerprint,
+    plan_from_items,
+    plan_from_state,
+    plan_to_state,
+    visited_before,
+)
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
-from pathguard.link.missions import build_mission_items, with_home_passes
+from pathguard.link.missions import build_mission_items, compare_missions, with_home_passes
 from pathguard.link.state import PlaneMode, VehicleState
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 from pathguard.logs import get_logger
@@ -143,6 +151,8 @@ class DecisionTask:
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
         self._auto_seq: int | None = None  # the last mission item seen current in AUTO
         self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
+        self.uploading: RoutePlan | None = None  # the plan whose upload began last
+        self.adopted: str | None = None  # how a flight in progress was taken over at start-up
 
     # ------------------------------------------------------------------ geometry helpers
     @property
@@ -222,6 +232,7 @@ class DecisionTask:
     async def _activate(self, plan: RoutePlan, *, takeoff: bool = False) -> bool:
         """Upload and verify ``plan``; it becomes the plan in force only once verified."""
         items = self._legs_to_items(list(plan.legs), takeoff=takeoff)
+        self.uploading = plan  # persisted: a restart during the upload recognises this mission on board
         for attempt in (1, 2):
             result = await self.vehicle.upload_mission(items)
             self.uploads[result.outcome] = self.uploads.get(result.outcome, 0) + 1
@@ -246,6 +257,96 @@ class DecisionTask:
     def _link_loitered(self) -> bool:
         """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""
         return getattr(self.vehicle, "commanded_mode", None) == PlaneMode.LOITER != self._commanded_mode
+
+    # ------------------------------------------------------------------ a restart in flight
+    def snapshot(self) -> dict[str, Any]:
+        """What a restart needs to carry on (persisted by the daemon, see service/flight_state.py)."""
+        return {"version": STATE_VERSION, "mission": self.fingerprint, "epoch": self.epoch,
+                "visited": list(self.visited), "completed": self.completed.is_set(),
+                "failsafe": self.failsafe, "plan": plan_to_state(self.plan),
+                "uploading": plan_to_state(self.uploading if self.uploading is not self.plan else None),
+                "obstacles": [o.as_dict() for o in self.obstacles.obstacles],
+                "reroutes": self.reroutes, "replans": self.replans}
+
+    @property
+    def fingerprint(self) -> str:
+        return mission_fingerprint(self.tps_xy, self.labels)
+
+    async def adopt(self, state: dict[str, Any] | None) -> None:
+        """Take over the flight in progress without uploading, arming or taking off: the mission on
+        board is matched with the persisted plans (or read back into legs), visited TPs and obstacles
+        are restored, and the flight carries on from MISSION_CURRENT. A mission that is neither ours
+        nor readable as a route (a restart mid-upload leaves it half-written), or a GUIDED detour in
+        progress, gets a fresh route from where the aircraft is, round every known obstacle."""
+        usable = bool(state) and state.get("version") == STATE_VERSION and state.get("mission") == self.fingerprint \
+            and not state.get("completed")
+        state = state if usable else {}
+        items = await self.vehicle.download_mission()
+        s = self.vehicle.state
+        self.epoch = int(state.get("epoch", 0)) + 1
+        self.visited = [int(i) for i in state.get("visited", []) if 0 <= int(i) < len(self.tps_xy)]
+        self.reroutes, self.replans = int(state.get("reroutes", 0)), int(state.get("replans", 0))
+        restored = self.obstacles.restore(state.get("obstacles", []), self.reading_clock())
+        self._answered = {o.id for o in restored}
+        self.failsafe = state.get("failsafe")
+        plan, how = None, "no_state"
+        for key in ("plan", "uploading"):
+            candidate = plan_from_state(state.get(key))
+            if candidate is not None:
+                takeoff = bool(candidate.legs) and candidate.legs[0].role == "takeoff"
+                if not compare_missions(self._legs_to_items(list(candidate.legs), takeoff=takeoff), items):
+                    plan, how = replace(candidate, epoch=self.epoch), f"state_{key}"
+                    break
+        if plan is None and not state and len(items) > 1:
+            plan = plan_from_items(items, self.vehicle.frame, self.tps_xy, self.cfg.mission.cruise_alt_m, self.epoch)
+        self.vehicle.adopt_mission(items)
+        if plan is not None:
+            self.plan = self.initial_plan = plan
+            for tp in visited_before(plan, s.mission_current):
+                if tp not in self.visited:
+                    self.visited.append(tp)
+        self._last_mode = s.custom_mode
+        self._commanded_mode = s.custom_mode
+        if s.custom_mode == PlaneMode.AUTO and s.mission_current:
+            self._auto_seq = s.mission_current
+        blocked = plan is not None and route_blocked(
+            np.vstack([self._position(s), plan.route_xy(s.mission_current or 1)]),
+            [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles])
+        pilot = s.custom_mode in PILOT_MODES and s.custom_mode not in (PlaneMode.RTL, PlaneMode.LOITER)
+        self.events.emit("adopted", how=how if plan is not None else "unknown_mission", items=len(items),
+                         mission_current=s.mission_current, mode=PlaneMode(s.custom_mode).name
+                         if s.custom_mode in PlaneMode._value2member_map_ else s.custom_mode,
+                         visited=[self.labels[i] for i in self.visited], obstacles=len(restored),
+                         failsafe=self.failsafe)
+        self.adopted = how if plan is not None else "unknown_mission"
+        if pilot:
+            self.standing_down = True  # a pilot flies: pathguard waits for AUTO, as after any takeover
+            self.events.emit("stand_down", mode=PlaneMode(s.custom_mode).name)
+        elif plan is None or blocked or s.custom_mode == PlaneMode.GUIDED:
+            await self._resume_route("adopted " + ("GUIDED detour" if s.custom_mode == PlaneMode.GUIDED
+                                                   else "route blocked" if blocked else "unknown mission"))
+        elif s.custom_mode == PlaneMode.LOITER and self.remaining and self.failsafe is None:
+            await self.vehicle.resume_auto(self._auto_seq or s.mission_current or 1)
+            self._commanded_mode = PlaneMode.AUTO
+
+    async def _resume_route(self, reason: str) -> None:
+        """Nearest neighbour from where the aircraft is over the remaining TPs to Home, round every
+        known obstacle: uploaded, verified and flown from its first item (retried by the tick)."""
+        s = self.vehicle.state
+        remaining = self.remaining
+        points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
+                           obstacles=self._circles(points))
+        legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
+                               {k + 1: tp for k, tp in enumerate(remaining)})
+        plan = RoutePlan(self.epoch, "resume", tuple(self._with_frame(legs, takeoff=False)))
+        self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"])
+        if await self._activate(plan):
+            await self.vehicle.resume_auto(1)
+            self._commanded_mode = PlaneMode.AUTO
+            self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
+        else:
+            self._pending, self._pending_try_t = (plan, 1), time.monotonic()
 
     # ------------------------------------------------------------------ the loops
     async def run(self) -> None:

@@ -1037,6 +1037,12 @@ class Vehicle:
         async with self._upload_lock:
             return await self._download()
 
+    def adopt_mission(self, items: Sequence[MissionItem]) -> None:
+        """The mission just read from the autopilot is the one in force (a restart in flight takes
+        over what is flying rather than uploading anew)."""
+        self.last_verified_mission = copy_items(items)
+        self.mission_on_vehicle_verified = True
+
     async def upload_mission(self, items: Sequence[MissionItem]) -> UploadResult:
         """Upload, verify by download, retry with backoff; a newer call supersedes this one.
 

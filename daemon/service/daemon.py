@@ -18,6 +18,7 @@ import sys
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,10 +28,12 @@ from pathguard.configuration import Config
 from pathguard.decision.speed_governor import SpeedGovernor
 from pathguard.decision.task import DecisionTask
 from pathguard.link import Vehicle
+from pathguard.link.state import PlaneMode
 from pathguard.logs import get_logger
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
+from pathguard.service.flight_state import FlightStateStore
 from pathguard.service.narration import Narrator
 from pathguard.service.planner_worker import PlannerWorker
 
@@ -38,6 +41,7 @@ log = get_logger("daemon")
 
 DISTANCE_SENSOR_PERIOD_S = 0.1  # 10 Hz: ArduPilot drops a companion rangefinder after 500 ms silence
 HEALTH_PERIOD_S = 1.0
+ADOPT_ALT_M = 5.0  # armed above this (relative to Home): in flight
 GIL_SWITCH_S = 0.0005  # longest a thread waits for the GIL while another runs Python
 
 
@@ -56,6 +60,12 @@ def along_orientation(distance_m: float, elevation_deg: float) -> float:
     horizontal one otherwise. A 45-degree down beam seeing ground 40 m away says 28 m below."""
     e = math.radians(elevation_deg)
     return distance_m * (abs(math.sin(e)) if abs(elevation_deg) >= 45.0 else math.cos(e))
+
+
+def in_flight(s: Any) -> bool:
+    """Armed and airborne, or armed in a mode that flies a mission: a restart adopts this flight."""
+    return bool(s.armed) and ((math.isfinite(s.alt_rel_m) and s.alt_rel_m > ADOPT_ALT_M) or s.custom_mode in (
+        PlaneMode.AUTO, PlaneMode.GUIDED, PlaneMode.RTL, PlaneMode.LOITER, PlaneMode.TAKEOFF))
 
 
 @dataclass(frozen=True)
@@ -87,7 +97,8 @@ class Daemon:
     def __init__(self, cfg: Config, *, targets: MissionTargets, driver: Any, events: EventLog,
                  url: str | None = None, reading_clock: Callable[[], float] = time.monotonic,
                  speedup: float = 1.0, autostart: bool = True, status: Callable[[str], None] | None = None,
-                 prepare: Callable[[Vehicle], Awaitable[None]] | None = None) -> None:
+                 prepare: Callable[[Vehicle], Awaitable[None]] | None = None,
+                 state_path: str | Path | None = None) -> None:
         self.cfg = cfg
         self.targets = targets
         self.driver = driver
@@ -98,6 +109,8 @@ class Daemon:
         self.autostart = autostart
         self.status = status or (lambda text: None)
         self.prepare = prepare  # runs once the autopilot is ready, before the mission (e.g. a scenario's aircraft)
+        # Where the flight's state is kept for a restart in flight (None: not kept, as in `pathguard sim`).
+        self.state_store = FlightStateStore(state_path) if state_path is not None else None
         self.vehicle: Vehicle | None = None
         self.worker: PlannerWorker | None = None
         self.reader: SweepReader | None = None
@@ -179,8 +192,15 @@ class Daemon:
             # full collection (30-50 ms over MAVSDK, numpy and the planner) never stalls a long flight.
             gc.collect()
             gc.freeze()
-            self.status("uploading mission")
-            await self.decision.start_mission()
+            saved = self.state_store.load() if self.state_store is not None else None
+            if in_flight(vehicle.state):
+                self.status("adopting the flight in progress")
+                await self.decision.adopt(saved)
+            else:
+                self.status("uploading mission")
+                await self.decision.start_mission()
+            if self.state_store is not None:
+                tg.create_task(self.state_store.keep(self.decision.snapshot), name="flight-state")
             self.ready.set()
             self.events.emit("ready", tps=len(tps_xy))
             deciding = tg.create_task(self.decision.run(), name="decision")
@@ -214,6 +234,7 @@ class Daemon:
         while True:
             await asyncio.sleep(HEALTH_PERIOD_S)
             d, s = self.decision, self.vehicle.state
-            health = self.reader.sweep.health
+            sweep = self.reader.sweep
+            lidar = f"{sweep.health.readings_per_s:.0f} Hz" if sweep.healthy else "UNHEALTHY"
             self.status(f"flying mission, {len(d.visited)}/{len(d.tps_xy)} TPs, "
-                        f"lidar {health.readings_per_s:.0f} Hz, link {'up' if s.link_ok else 'LOST'}")
+                        f"lidar {lidar}, link {'up' if s.link_ok else 'LOST'}")

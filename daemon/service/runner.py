@@ -6,8 +6,8 @@ The ``Daemon`` does the flying; this module wraps it for a service manager:
   delivering (``[service] ready_when`` picks how far to wait, for a bench without a sensor);
   the link's wait is bounded by ``[autopilot] connect_timeout_s``, the LIDAR's by
   ``[service] lidar_timeout_s``. STATUS= follows what the daemon is doing.
-* WATCHDOG=1 from the event loop at half ``WATCHDOG_USEC``, only while the loop keeps time, the
-  daemon runs and (with ``ready_when = 'lidar'``) readings keep arriving.
+* WATCHDOG=1 from the event loop at half ``WATCHDOG_USEC``, only while the loop keeps time and the
+  daemon runs. A LIDAR outage is the in-flight failsafe's job, not a restart's.
 * SIGTERM/SIGINT: STOPPING=1, the daemon stops (overrides released, no new upload, link closed,
   planner worker stopped), the record is flushed; exit 0 within ``[service] stop_timeout_s`` + 1 s.
   SIGHUP: the configuration is re-read; a valid one replaces the settings that apply in flight,
@@ -39,6 +39,7 @@ from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
 from pathguard.service.flight_record import FlightRecord, TlogWriter, state_dir_from_env
+from pathguard.service.flight_state import FILE_NAME as FLIGHT_STATE_FILE
 from pathguard.service.sd_notify import Notifier, watchdog_task
 
 log = get_logger("runner")
@@ -115,7 +116,6 @@ class Runner:
         self.notifier = notifier or Notifier()
         self.targets = targets or mission_targets(cfg)
         self.stall_s = stall_s
-        self.require_readings = cfg.service.ready_when == "lidar"
         self.stop = asyncio.Event()
         self.stop_reason: str | None = None
         self.ready_sent = False
@@ -129,7 +129,6 @@ class Runner:
         self._daemon_task: asyncio.Task | None = None
         self._stopper: asyncio.Task | None = None
         self._last_resort: threading.Timer | None = None
-        self._readings_seen = 0
         self._started = time.monotonic()
         self._started_utc = datetime.now(UTC)
 
@@ -149,17 +148,11 @@ class Runner:
             self.notifier.status(text)
 
     def _healthy(self) -> bool:
-        """What the watchdog pings for: the daemon runs and, once ready, readings keep arriving."""
+        """What the watchdog pings for: the daemon runs (the pings come from its loop, so a stalled
+        loop stops them). A sensor outage is not a reason: in flight it is the failsafe's to handle,
+        and a restart would only cost the flight its avoidance for seconds."""
         task = self._daemon_task
-        if task is None or task.done():
-            return False
-        if not (self.require_readings and self.ready_sent):
-            return True
-        reader = self.daemon.reader if self.daemon is not None else None
-        seen = reader.readings if reader is not None else 0
-        arriving = seen > self._readings_seen
-        self._readings_seen = seen
-        return arriving
+        return task is not None and not task.done()
 
     # ------------------------------------------------------------------ signals
     def _install_signals(self, loop: asyncio.AbstractEventLoop) -> list[int]:
@@ -299,7 +292,6 @@ class Runner:
                                f"{cfg.service.lidar_timeout_s:g} s (set [service] ready_when = 'link' "
                                "to run without a sensor)")
             await asyncio.sleep(0.02)
-        self._readings_seen = self.daemon.reader.readings
         self._send_ready(f"autopilot link up on {cfg.autopilot.url}, lidar delivering")
 
     async def _housekeeping(self) -> None:
@@ -328,7 +320,8 @@ class Runner:
             driver = make_run_lidar(cfg, lambda: self.daemon.vehicle.state if self.daemon and self.daemon.vehicle
                                     else None)
             self.daemon = Daemon(cfg, targets=self.targets, driver=driver, events=self.events, url=cfg.autopilot.url,
-                                 autostart=cfg.service.start_mission, status=self.status)
+                                 autostart=cfg.service.start_mission, status=self.status,
+                                 state_path=state_dir / FLIGHT_STATE_FILE)
             self._daemon_task = loop.create_task(self.daemon.run(self.stop), name="daemon")
             ready = loop.create_task(self._readiness(), name="readiness")
             helpers = [ready,

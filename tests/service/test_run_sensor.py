@@ -1,5 +1,6 @@
-"""`pathguard run` with a hardware LIDAR driver on a real pseudo-terminal: the watchdog follows
-the sensor path, so a sensor that goes quiet gets the service restarted."""
+"""`pathguard run` with a hardware LIDAR driver on a real pseudo-terminal: READY waits for the sensor;
+afterwards the watchdog follows the event loop only, so a sensor that goes quiet is the daemon's
+failsafe to handle, not a restart that would leave the aircraft without avoidance."""
 
 from __future__ import annotations
 
@@ -14,8 +15,9 @@ from .run_kit import link_url, new_port, sim_autopilot, start_run, stop_graceful
 RATE_HZ = 100.0
 
 
-def test_watchdog_pings_stop_when_the_sensor_goes_quiet(tmp_path: Path) -> None:
-    """READY once the TFmini on the pty delivers; pings every 0.5 s while it streams, none after it stops."""
+def test_watchdog_pings_go_on_when_the_sensor_goes_quiet(tmp_path: Path) -> None:
+    """READY once the TFmini on the pty delivers; pings every 0.5 s while it streams and after it stops,
+    while the status line says the LIDAR is unhealthy."""
     pty = Pty.open()
     emulator = TFminiEmulator(pty.master, rate_hz=RATE_HZ)
     emulator.start()
@@ -32,6 +34,7 @@ def test_watchdog_pings_stop_when_the_sensor_goes_quiet(tmp_path: Path) -> None:
                 time.sleep(2.0)
                 t_end = time.monotonic()
                 pings = notify.times_of("WATCHDOG=1")
+                statuses = [(t, m) for t, m in notify.stamped() if m.startswith("STATUS=")]
                 code, _ = stop_gracefully(run)
             finally:
                 run.kill()
@@ -40,6 +43,6 @@ def test_watchdog_pings_stop_when_the_sensor_goes_quiet(tmp_path: Path) -> None:
         pty.close()
     assert message.endswith("lidar delivering")
     assert len([t for t in pings if t_ready < t <= t_quiet]) >= 2
-    # One ping may already be due when the last frame was read; after that, silence.
-    assert len([t for t in pings if t_quiet + 0.6 < t <= t_end]) == 0
+    assert len([t for t in pings if t_quiet + 0.6 < t <= t_end]) >= 2
+    assert any("lidar UNHEALTHY" in m for t, m in statuses if t > t_quiet), statuses
     assert 0 == code

@@ -1,0 +1,77 @@
+"""A flight carried on across a restart: what was persisted, and the mission found on board.
+
+The daemon persists the plan in force (and one being uploaded), the visited TPs, the epoch, the
+obstacle map and the failsafe state. On a restart in flight the mission read from the autopilot is
+matched against those plans; with no usable state it is read back into legs (waypoints over a TP
+are that TP, over Home are Home passes, the rest detours) and every TP before MISSION_CURRENT
+counts as visited.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from pathguard.decision.active_route import Leg, RoutePlan
+from pathguard.link.missions import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+
+STATE_VERSION = 1
+MATCH_M = 5.0  # a waypoint this close to a TP (or Home) is that TP (or a Home pass)
+
+
+def mission_fingerprint(tps_xy: np.ndarray, labels: Sequence[str]) -> str:
+    """Names the mission (its TPs, to 0.1 m in the Home frame): a state persisted for another
+    mission, or another Home, is not used."""
+    data = json.dumps([[round(float(x), 1), round(float(y), 1)] for x, y in np.asarray(tps_xy)] + list(labels))
+    return hashlib.sha256(data.encode()).hexdigest()[:16]
+
+
+def plan_to_state(plan: RoutePlan | None) -> dict[str, Any] | None:
+    if plan is None:
+        return None
+    return {"epoch": plan.epoch, "source": plan.source,
+            "legs": [[leg.role, round(leg.xy[0], 3), round(leg.xy[1], 3), leg.tp, leg.alt_m] for leg in plan.legs]}
+
+
+def plan_from_state(d: dict[str, Any] | None) -> RoutePlan | None:
+    if not d:
+        return None
+    legs = tuple(Leg(role, (float(x), float(y)), None if tp is None else int(tp), None if alt is None else float(alt))
+                 for role, x, y, tp, alt in d["legs"])
+    return RoutePlan(int(d["epoch"]), str(d["source"]), legs)
+
+
+def plan_from_items(items: Sequence[Any], frame: Any, tps_xy: np.ndarray, cruise_alt_m: float,
+                    epoch: int) -> RoutePlan:
+    """The legs of a mission read from the autopilot (item 0 is Home and is skipped)."""
+    tps = np.asarray(tps_xy, dtype=float).reshape(-1, 2)
+    legs: list[Leg] = []
+    for it in items[1:]:
+        if it.command == MAV_CMD_NAV_TAKEOFF:
+            legs.append(Leg("takeoff", (0.0, 0.0)))
+        elif it.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            legs.append(Leg("return", (0.0, 0.0)))
+        elif it.command == MAV_CMD_NAV_WAYPOINT:
+            e, n = (float(v) for v in np.asarray(frame.en(it.x / 1e7, it.y / 1e7)).ravel()[:2])
+            alt = None if abs(float(it.z) - cruise_alt_m) < 0.02 else float(it.z)
+            d = np.hypot(tps[:, 0] - e, tps[:, 1] - n) if len(tps) else np.array([])
+            if len(d) and float(d.min()) < MATCH_M:
+                legs.append(Leg("tp", (e, n), int(d.argmin()), alt))
+            elif np.hypot(e, n) < MATCH_M:
+                legs.append(Leg("home", (e, n), None, alt))
+            else:
+                legs.append(Leg("detour", (e, n), None, alt))
+        else:
+            legs.append(Leg("detour", (0.0, 0.0)))  # a command we never upload: keeps the numbering
+    return RoutePlan(epoch, "on_board", tuple(legs))
+
+
+def visited_before(plan: RoutePlan, current_seq: int | None) -> list[int]:
+    """TPs of ``plan`` before item ``current_seq`` (the aircraft flies towards ``current_seq``)."""
+    if not current_seq:
+        return []
+    return [leg.tp for leg in plan.legs[:max(0, current_seq - 1)] if leg.role == "tp" and leg.tp is not None]

@@ -1,0 +1,100 @@
+"""The flight's state on disk, so a restart in flight carries on instead of starting over.
+
+One JSON file in the state directory, replaced whole and atomically (written beside it, fsynced,
+renamed over it, the directory fsynced): a kill at any instant leaves the old state or the new one,
+never half of one. Writes run in a thread and only when the state changed; a write that fails
+(card full) is logged and retried at the next change, never raised into the daemon. An unreadable
+file is reported with its path and what was wrong, and treated as no state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pathguard.logs import get_logger
+
+log = get_logger("flight_state")
+
+FILE_NAME = "flight_state.json"
+PERSIST_PERIOD_S = 0.2
+
+
+class FlightStateStore:
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.writes = 0
+        self.errors = 0
+        self._written: str | None = None
+
+    def load(self) -> dict[str, Any] | None:
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            log.error("flight_state_unreadable", path=str(self.path), error=str(exc))
+            return None
+        try:
+            state = json.loads(text)
+        except json.JSONDecodeError as exc:
+            log.error("flight_state_unreadable", path=str(self.path),
+                      error=f"line {exc.lineno} column {exc.colno}: {exc.msg}")
+            return None
+        if not isinstance(state, dict):
+            log.error("flight_state_unreadable", path=str(self.path), error="expected a JSON object")
+            return None
+        self._written = text
+        return state
+
+    def save(self, state: dict[str, Any]) -> bool:
+        """Replace the file with ``state`` (blocking: call it from a thread); False if it failed."""
+        text = json.dumps(state, separators=(",", ":"), sort_keys=True)
+        if text == self._written:
+            return True
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with tmp.open("w", encoding="utf-8") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+            fd = os.open(self.path.parent, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            self.errors += 1
+            log.error("flight_state_write_failed", path=str(self.path), error=str(exc))
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            return False
+        self._written = text
+        self.writes += 1
+        return True
+
+    def clear(self) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+        self._written = None
+
+    async def keep(self, snapshot: Callable[[], dict[str, Any] | None], period_s: float = PERSIST_PERIOD_S) -> None:
+        """Persist ``snapshot()`` whenever it changes, until cancelled (then once more: the last state)."""
+        try:
+            while True:
+                await asyncio.sleep(period_s)
+                state = snapshot()
+                if state is not None:
+                    await asyncio.to_thread(self.save, state)
+        finally:
+            state = snapshot()
+            if state is not None:
+                with contextlib.suppress(Exception):
+                    self.save(state)
