@@ -64,6 +64,7 @@ FAILSAFE_CONFIRM_S = 1.0  # LIDAR unhealthy this long (reading clock) before the
 FAILSAFE_CONFIRM_WALL_S = 0.3  # ... and this long in wall time
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 REFLEX_WIRE_WAIT_S = 0.005  # the most the NN planning waits for the reflex command to leave
+ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
 
 
 @dataclass
@@ -281,7 +282,7 @@ class DecisionTask:
         usable = bool(state) and state.get("version") == STATE_VERSION and state.get("mission") == self.fingerprint \
             and not state.get("completed")
         state = state if usable else {}
-        items = await self.vehicle.download_mission()
+        items = await self._download_on_board()
         s = self.vehicle.state
         self.epoch = int(state.get("epoch", 0)) + 1
         self.visited = [int(i) for i in state.get("visited", []) if 0 <= int(i) < len(self.tps_xy)]
@@ -328,6 +329,19 @@ class DecisionTask:
         elif s.custom_mode == PlaneMode.LOITER and self.remaining and self.failsafe is None:
             await self.vehicle.resume_auto(self._auto_seq or s.mission_current or 1)
             self._commanded_mode = PlaneMode.AUTO
+
+    async def _download_on_board(self) -> list[Any]:
+        """The mission on board. An upload cut off by the restart keeps ArduPlane receiving, and
+        refusing downloads, until its 8 s upload timeout: asked again until ADOPT_DOWNLOAD_S."""
+        deadline = time.monotonic() + ADOPT_DOWNLOAD_S
+        while True:
+            try:
+                return await self.vehicle.download_mission()
+            except LinkError as exc:
+                if time.monotonic() >= deadline:
+                    raise
+                log.warning("adopt_download_retry", error=str(exc))
+                await asyncio.sleep(0.5)
 
     async def _resume_route(self, reason: str) -> None:
         """Nearest neighbour from where the aircraft is over the remaining TPs to Home, round every

@@ -199,8 +199,8 @@ class Daemon:
             else:
                 self.status("uploading mission")
                 await self.decision.start_mission()
-            if self.state_store is not None:
-                tg.create_task(self.state_store.keep(self.decision.snapshot), name="flight-state")
+            persisting = tg.create_task(self.state_store.keep(self.decision.snapshot), name="flight-state") \
+                if self.state_store is not None else None
             self.ready.set()
             self.events.emit("ready", tps=len(tps_xy))
             deciding = tg.create_task(self.decision.run(), name="decision")
@@ -209,8 +209,9 @@ class Daemon:
             done = asyncio.create_task(self.decision.completed.wait())
             stopping = asyncio.create_task(stop.wait())
             await asyncio.wait({done, stopping, deciding}, return_when=asyncio.FIRST_COMPLETED)
-            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating):
-                task.cancel()
+            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating, persisting):
+                if task is not None:
+                    task.cancel()
         await self.speed.restore()
         self.events.emit("stopped", completed=self.decision.completed.is_set())
 

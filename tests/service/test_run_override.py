@@ -7,26 +7,21 @@ import signal
 import time
 from pathlib import Path
 
-from pathguard.missions import GeoPoint, Mission, TargetPoint, write_waypoints
-from pathguard.service.sim_flight import scenario_targets
-from pathguard.sim.scenario import load_scenario
 from pathguard.testing import NotifyListener
 
-from .run_kit import REPO, link_url, new_port, sim_autopilot, start_run, stop_gracefully, write_config
+from .run_kit import (
+    REPO,
+    link_url,
+    new_port,
+    scenario_mission_file,
+    sim_autopilot,
+    start_run,
+    stop_gracefully,
+    write_config,
+)
 
 SCENARIO = REPO / "config" / "scenarios" / "left_turn.toml"
 LEAVE, RELEASE = 65535, 0  # RC_CHANNELS_OVERRIDE channels 1-8: ignore / hand back to the radio
-
-
-def _mission_file(folder: Path) -> Path:
-    scenario = load_scenario(SCENARIO)
-    targets = scenario_targets(scenario)
-    home = scenario.home
-    tps = tuple(TargetPoint(lat, lon, scenario.mission.cruise_alt_m, label)
-                for lat, lon, label in zip(targets.lat_deg, targets.lon_deg, targets.labels, strict=True))
-    path = folder / "left_turn.waypoints"
-    write_waypoints(path, Mission(str(path), GeoPoint(home.lat_deg, home.lon_deg, home.alt_amsl_m), tps))
-    return path
 
 
 def _channels(msg) -> list[int]:
@@ -38,7 +33,8 @@ def test_sigterm_during_a_reflex_override_releases_it_before_exit(tmp_path: Path
     overridden channel (value 0) and the daemon exits 0 within 5 s."""
     extra = (f'[autopilot]\nstream_rate_hz = 50.0\n[lidar]\nworld = "{SCENARIO}"\n'
              '[avoidance]\nactuation = "rc_override"\n')
-    config = write_config(tmp_path, extra, mission=_mission_file(tmp_path), service="start_mission = true")
+    config = write_config(tmp_path, extra, mission=scenario_mission_file(tmp_path, SCENARIO),
+                          service="start_mission = true")
     port = new_port()
     with NotifyListener() as notify, sim_autopilot(port, scenario=SCENARIO, speedup=4.0) as sim:
         run = start_run(tmp_path, config, link_url(port), notify)

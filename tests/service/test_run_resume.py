@@ -1,0 +1,155 @@
+"""Crash-only service: `pathguard run` SIGKILLed in flight and started again, as systemd would, carries
+the flight on. figure6 against the built-in autopilot, killed in cruise, right after the reflex of
+a reroute, and in the middle of an upload: the flight ends at Home with every TP passed exactly
+once, no new takeoff, and every restart adopting the flight instead of starting it."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pathguard.sim.scenario import load_scenario
+
+from .run_kit import (
+    REPO,
+    link_url,
+    new_port,
+    read_events,
+    record_folders,
+    scenario_mission_file,
+    sim_autopilot,
+    start_run,
+    write_config,
+)
+
+SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
+SPEEDUP = 5.0
+PASS_M = 20.0  # within this of a TP counts as passing it (acceptance radius 15 m)
+LEAVE_M = 60.0  # ... and a second pass needs the aircraft to have gone this far away first
+
+
+@dataclass
+class Track:
+    """The simulated aircraft's true position, sampled from its own thread."""
+
+    sim: object
+    points: list[tuple[float, float, float, bool]] = field(default_factory=list)
+    _stop: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self) -> None:
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            t = self.sim.truth
+            self.points.append((t.e_m, t.n_m, t.alt_rel_m, t.armed))
+            time.sleep(0.02)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+def passes(track: list[tuple[float, float, float, bool]], xy: tuple[float, float]) -> int:
+    """How many times the track came within PASS_M of ``xy`` (leaving LEAVE_M between two passes)."""
+    count, near = 0, False
+    for e, n, _, _ in track:
+        d = math.hypot(e - xy[0], n - xy[1])
+        if not near and d < PASS_M:
+            count, near = count + 1, True
+        elif near and d > LEAVE_M:
+            near = False
+    return count
+
+
+def _wait(predicate, timeout_s: float, what: str, run) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert run.proc.poll() is None, f"pathguard run exited while waiting for {what}:\n{run.output()[-3000:]}"
+        assert time.monotonic() < deadline, f"no {what} within {timeout_s} s:\n{run.output()[-3000:]}"
+        time.sleep(0.005)
+
+
+def _in_cruise(sim):
+    """Past the first waypoints after the takeoff, in AUTO at cruise height."""
+    return lambda: sim.truth.alt_rel_m > 40.0 and sim.truth.mode == 10 and sim.truth.mission_current >= 3
+
+
+def _reflex_sent(sim):
+    """The reflex's reposition of a reroute is on the wire: a GUIDED detour, its upload next."""
+    before = sim.received["COMMAND_INT"]
+    return lambda: sim.received["COMMAND_INT"] > before
+
+
+def _mid_upload(sim):
+    """An upload has begun and three of its items have arrived."""
+    count0, state = sim.received["MISSION_COUNT"], {}
+
+    def check() -> bool:
+        if sim.received["MISSION_COUNT"] > count0 and "items" not in state:
+            state["items"] = sim.received["MISSION_ITEM_INT"]
+        return "items" in state and sim.received["MISSION_ITEM_INT"] >= state["items"] + 3
+    return check
+
+
+@pytest.mark.timeout(420)
+def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> None:
+    """One flight, three SIGKILLs: in cruise, right after a reroute's reflex, and in the middle of the
+    upload the restarted daemon makes; each restart adopts the flight and the last one finishes it."""
+    scenario = load_scenario(SCENARIO)
+    config = write_config(tmp_path, f'[lidar]\nworld = "{SCENARIO}"\n',
+                          mission=scenario_mission_file(tmp_path, SCENARIO), service="start_mission = true")
+    port = new_port()
+    runs = []
+    # An upload long enough to land a kill in: ArduPlane's one item per loop, slowed to 50 ms wall an item.
+    with sim_autopilot(port, scenario=SCENARIO, speedup=SPEEDUP, item_pacing_s=0.05 * SPEEDUP) as sim:
+        track = Track(sim)
+        kills: list[int] = []
+        try:
+            for kill_point in (_in_cruise, _reflex_sent, _mid_upload, None):
+                run = start_run(tmp_path, config, link_url(port), None)
+                runs.append(run)
+                if kill_point is None:
+                    code = run.wait(240)
+                    break
+                _wait(kill_point(sim), 120.0, kill_point.__name__, run)
+                run.proc.send_signal(signal.SIGKILL)
+                run.wait(10)
+                kills.append(len(track.points))
+                time.sleep(0.3)  # systemd's RestartSec, shortened
+        finally:
+            for run in runs:
+                run.kill()
+            track.stop()
+    output = runs[-1].output()
+    assert 0 == code, output[-4000:]
+    records = record_folders(tmp_path)
+    assert 4 == len(records)
+    runs_events = [read_events(r) for r in records]
+    adopted = [next(e for e in ev if e["kind"] == "adopted") for ev in runs_events[1:]]
+    assert all("mission_started" not in [e["kind"] for e in ev] for ev in runs_events[1:])
+    assert "home_reached" in [e["kind"] for e in runs_events[-1]]
+    # The cruise kill: the persisted plan is the one on board. The reflex kill: a GUIDED detour, flown
+    # on from where the aircraft is. The upload kill: the half-written mission is not ours.
+    assert "state_plan" == adopted[0]["how"], adopted
+    assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
+    assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
+    # Not a new flight: never disarmed, never back on the ground, from the first kill on.
+    after_kill = track.points[kills[0]:]
+    assert all(armed for *_, armed in after_kill)
+    assert min(alt for _, _, alt, _ in after_kill[: len(after_kill) * 9 // 10]) > 20.0
+    # Round the tower however often the daemon was killed near it.
+    flown = np.array([(e, n, alt) for e, n, alt, _ in track.points], dtype=float)
+    assert float(scenario.make_world().clearance_many(flown).min()) > 0.0
+    # Every TP passed exactly once over all four runs.
+    tps = [tuple(p[:2]) for p in scenario.tp_enu()]
+    counts = {scenario.tp[i].name: passes(track.points, xy) for i, xy in enumerate(tps)}
+    assert set(counts.values()) == {1}, (counts, adopted)
