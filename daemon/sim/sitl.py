@@ -271,7 +271,8 @@ class ArduPlaneSitl:
             if msg is None:
                 continue
             kind = msg.get_type()
-            if kind == "BAD_DATA":
+            # ArduPilot routes other components' traffic (the daemon's HEARTBEAT, ...) to this link too.
+            if kind == "BAD_DATA" or msg.get_srcComponent() != mavlink.MAV_COMP_ID_AUTOPILOT1:
                 continue
             with self._lock:
                 self._latest[kind] = msg

@@ -9,6 +9,7 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,15 +32,16 @@ from .run_kit import (
 
 SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
 SPEEDUP = 5.0
+SITL_SPEEDUP = 5.0  # SITL keeps 5x beside three daemon processes' start-ups on 2 cores
 PASS_M = 20.0  # within this of a TP counts as passing it (acceptance radius 15 m)
 LEAVE_M = 60.0  # ... and a second pass needs the aircraft to have gone this far away first
 
 
 @dataclass
 class Track:
-    """The simulated aircraft's true position, sampled from its own thread."""
+    """The aircraft's true (east, north, altitude, armed), sampled from its own thread."""
 
-    sim: object
+    sample: Callable[[], tuple[float, float, float, bool] | None]
     points: list[tuple[float, float, float, bool]] = field(default_factory=list)
     _stop: threading.Event = field(default_factory=threading.Event)
 
@@ -49,8 +51,9 @@ class Track:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            t = self.sim.truth
-            self.points.append((t.e_m, t.n_m, t.alt_rel_m, t.armed))
+            point = self.sample()
+            if point is not None:
+                self.points.append(point)
             time.sleep(0.02)
 
     def stop(self) -> None:
@@ -78,78 +81,123 @@ def _wait(predicate, timeout_s: float, what: str, run) -> None:
         time.sleep(0.005)
 
 
-def _in_cruise(sim):
-    """Past the first waypoints after the takeoff, in AUTO at cruise height."""
-    return lambda: sim.truth.alt_rel_m > 40.0 and sim.truth.mode == 10 and sim.truth.mission_current >= 3
+def fly_with_kills(tmp_path: Path, url: str, track: Track, kill_points: list) -> list[list[dict]]:
+    """`pathguard run` on figure6, SIGKILLed at each kill point in turn and started again (as
+    systemd's Restart= would); the last run flies to the end. The events of every run."""
+    config = write_config(tmp_path, f'[lidar]\nworld = "{SCENARIO}"\n',
+                          mission=scenario_mission_file(tmp_path, SCENARIO), service="start_mission = true")
+    runs, kills, code = [], [], None
+    try:
+        for kill_point in (*kill_points, None):
+            run = start_run(tmp_path, config, url, None)
+            runs.append(run)
+            if kill_point is None:
+                code = run.wait(240)
+                break
+            _wait(kill_point(), 120.0, kill_point.__name__, run)
+            run.proc.send_signal(signal.SIGKILL)
+            run.wait(10)
+            kills.append(len(track.points))
+            time.sleep(0.3)  # systemd's RestartSec, shortened
+    finally:
+        for run in runs:
+            run.kill()
+        track.stop()
+    assert 0 == code, runs[-1].output()[-4000:]
+    records = record_folders(tmp_path)
+    assert len(kill_points) + 1 == len(records)
+    runs_events = [read_events(r) for r in records]
+    assert all("mission_started" not in [e["kind"] for e in ev] for ev in runs_events[1:])
+    assert all(any(e["kind"] == "adopted" for e in ev) for ev in runs_events[1:])
+    assert "home_reached" in [e["kind"] for e in runs_events[-1]]
+    # Not a new flight: never disarmed, never back on the ground, from the first kill on.
+    after_kill = track.points[kills[0]:]
+    assert all(armed for *_, armed in after_kill)
+    assert min(alt for _, _, alt, _ in after_kill[: len(after_kill) * 9 // 10]) > 20.0
+    scenario = load_scenario(SCENARIO)
+    # Round the tower however often the daemon was killed near it.
+    flown = np.array([(e, n, alt) for e, n, alt, _ in track.points], dtype=float)
+    assert float(scenario.make_world().clearance_many(flown).min()) > 0.0
+    # Every TP passed exactly once over all the runs.
+    tps = [tuple(p[:2]) for p in scenario.tp_enu()]
+    counts = {scenario.tp[i].name: passes(track.points, xy) for i, xy in enumerate(tps)}
+    assert set(counts.values()) == {1}, counts
+    return runs_events
 
 
-def _reflex_sent(sim):
-    """The reflex's reposition of a reroute is on the wire: a GUIDED detour, its upload next."""
-    before = sim.received["COMMAND_INT"]
-    return lambda: sim.received["COMMAND_INT"] > before
-
-
-def _mid_upload(sim):
-    """An upload has begun and three of its items have arrived."""
-    count0, state = sim.received["MISSION_COUNT"], {}
-
-    def check() -> bool:
-        if sim.received["MISSION_COUNT"] > count0 and "items" not in state:
-            state["items"] = sim.received["MISSION_ITEM_INT"]
-        return "items" in state and sim.received["MISSION_ITEM_INT"] >= state["items"] + 3
-    return check
+def adoptions(runs_events: list[list[dict]]) -> list[dict]:
+    return [next(e for e in ev if e["kind"] == "adopted") for ev in runs_events[1:]]
 
 
 @pytest.mark.timeout(420)
 def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> None:
-    """One flight, three SIGKILLs: in cruise, right after a reroute's reflex, and in the middle of the
-    upload the restarted daemon makes; each restart adopts the flight and the last one finishes it."""
-    scenario = load_scenario(SCENARIO)
-    config = write_config(tmp_path, f'[lidar]\nworld = "{SCENARIO}"\n',
-                          mission=scenario_mission_file(tmp_path, SCENARIO), service="start_mission = true")
+    """The built-in autopilot, three SIGKILLs: in cruise, right after a reroute's reflex, and in the middle
+    of the upload the restarted daemon makes; each restart adopts the flight and the last one finishes it."""
     port = new_port()
-    runs = []
     # An upload long enough to land a kill in: ArduPlane's one item per loop, slowed to 50 ms wall an item.
     with sim_autopilot(port, scenario=SCENARIO, speedup=SPEEDUP, item_pacing_s=0.05 * SPEEDUP) as sim:
-        track = Track(sim)
-        kills: list[int] = []
-        try:
-            for kill_point in (_in_cruise, _reflex_sent, _mid_upload, None):
-                run = start_run(tmp_path, config, link_url(port), None)
-                runs.append(run)
-                if kill_point is None:
-                    code = run.wait(240)
-                    break
-                _wait(kill_point(sim), 120.0, kill_point.__name__, run)
-                run.proc.send_signal(signal.SIGKILL)
-                run.wait(10)
-                kills.append(len(track.points))
-                time.sleep(0.3)  # systemd's RestartSec, shortened
-        finally:
-            for run in runs:
-                run.kill()
-            track.stop()
-    output = runs[-1].output()
-    assert 0 == code, output[-4000:]
-    records = record_folders(tmp_path)
-    assert 4 == len(records)
-    runs_events = [read_events(r) for r in records]
-    adopted = [next(e for e in ev if e["kind"] == "adopted") for ev in runs_events[1:]]
-    assert all("mission_started" not in [e["kind"] for e in ev] for ev in runs_events[1:])
-    assert "home_reached" in [e["kind"] for e in runs_events[-1]]
+        def truth():
+            t = sim.truth
+            return t.e_m, t.n_m, t.alt_rel_m, t.armed
+
+        def in_cruise():  # past the first waypoints after the takeoff, in AUTO at cruise height
+            return lambda: (t := sim.truth).alt_rel_m > 40.0 and t.mode == 10 and t.mission_current >= 3
+
+        def reflex_sent():  # the reroute's reposition is on the wire: a GUIDED detour, its upload next
+            before = sim.received["COMMAND_INT"]
+            return lambda: sim.received["COMMAND_INT"] > before
+
+        def mid_upload():  # an upload has begun and three of its items have arrived
+            count0, state = sim.received["MISSION_COUNT"], {}
+
+            def check() -> bool:
+                if sim.received["MISSION_COUNT"] > count0 and "items" not in state:
+                    state["items"] = sim.received["MISSION_ITEM_INT"]
+                return "items" in state and sim.received["MISSION_ITEM_INT"] >= state["items"] + 3
+            return check
+
+        runs_events = fly_with_kills(tmp_path, link_url(port), Track(truth), [in_cruise, reflex_sent, mid_upload])
+    adopted = adoptions(runs_events)
     # The cruise kill: the persisted plan is the one on board. The reflex kill: a GUIDED detour, flown
     # on from where the aircraft is. The upload kill: the half-written mission is not ours.
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
     assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
-    # Not a new flight: never disarmed, never back on the ground, from the first kill on.
-    after_kill = track.points[kills[0]:]
-    assert all(armed for *_, armed in after_kill)
-    assert min(alt for _, _, alt, _ in after_kill[: len(after_kill) * 9 // 10]) > 20.0
-    # Round the tower however often the daemon was killed near it.
-    flown = np.array([(e, n, alt) for e, n, alt, _ in track.points], dtype=float)
-    assert float(scenario.make_world().clearance_many(flown).min()) > 0.0
-    # Every TP passed exactly once over all four runs.
-    tps = [tuple(p[:2]) for p in scenario.tp_enu()]
-    counts = {scenario.tp[i].name: passes(track.points, xy) for i, xy in enumerate(tps)}
-    assert set(counts.values()) == {1}, (counts, adopted)
+
+
+@pytest.mark.sitl
+@pytest.mark.timeout(420)
+def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, sitl_binary) -> None:
+    """Real ArduPlane SITL (figure6's Home, heading and aircraft), SIGKILLed in cruise and right after a
+    reroute's reflex put it in GUIDED: each restart adopts the flight and the last one finishes it."""
+    from pathguard.geodesy import LocalFrame
+    from pathguard.testing import ArduPlaneSitl
+
+    scenario = load_scenario(SCENARIO)
+    home = scenario.home
+    frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
+    with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SITL_SPEEDUP) as sitl:
+        def heartbeat():
+            return sitl.latest("HEARTBEAT")
+
+        def truth():
+            t, hb = sitl.truth(), heartbeat()
+            if t is None or hb is None:
+                return None
+            e, n = (float(v) for v in np.asarray(frame.en(t.lat_deg, t.lon_deg)).ravel()[:2])
+            return e, n, t.alt_rel_m, bool(hb.base_mode & 128)
+
+        def in_cruise():
+            def check() -> bool:
+                t, hb, cur = sitl.truth(), heartbeat(), sitl.latest("MISSION_CURRENT")
+                return (t is not None and hb is not None and cur is not None and hb.custom_mode == 10
+                        and t.alt_rel_m > 40.0 and cur.seq >= 3)
+            return check
+
+        def in_guided():  # the reflex of a reroute: ArduPlane flies the GUIDED detour
+            return lambda: heartbeat() is not None and heartbeat().custom_mode == 15
+
+        runs_events = fly_with_kills(tmp_path, sitl.url, Track(truth), [in_cruise, in_guided])
+    adopted = adoptions(runs_events)
+    assert "state_plan" == adopted[0]["how"], adopted
+    assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
