@@ -47,7 +47,7 @@ def _decode(driver: str, range_m: float) -> int:
 
 
 def _feeder(driver: str, rate_hz: float, path_q: Any, stop: Any, write_times: Any) -> None:
-    from pathguard.drivers.emulators import Pty, SF45BEmulator, TFminiEmulator
+    from pathguard.sim.emulators import Pty, SF45BEmulator, TFminiEmulator
 
     pty = Pty.open()
     try:
@@ -93,8 +93,8 @@ def _percentile(sorted_values: list[float], q: float) -> float | None:
 
 
 async def _measure(driver_name: str, path: str, rate_hz: float, seconds: float, write_times: Any) -> dict[str, Any]:
-    from pathguard.drivers.factory import make_driver
     from pathguard.sensing import SweepReader
+    from pathguard.service.lidar_factory import make_driver
 
     cfg = LidarConfig(driver=driver_name, port=path, rate_hz=rate_hz)  # type: ignore[arg-type]
     driver = make_driver(cfg, driver=driver_name, port=path)

@@ -10,8 +10,8 @@ from typing import Any
 
 from pathguard.commands import common
 from pathguard.drivers.benewake import MODELS
-from pathguard.drivers.factory import DRIVERS, make_driver
 from pathguard.sensing import SweepReader
+from pathguard.service.lidar_factory import DRIVERS, make_driver
 
 HELP = "read a LIDAR and print rates, errors and per-sector ranges"
 

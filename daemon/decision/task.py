@@ -45,9 +45,9 @@ from pathguard.link.state import PlaneMode, VehicleState
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 from pathguard.logs import get_logger
 from pathguard.planning import plan_route, sga_params_from_config
+from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 from pathguard.report.events import EventLog
 from pathguard.report.stats import percentiles_ms
-from pathguard.service.planner_worker import PlanJob, PlannerWorker, WorkerUnavailable
 
 log = get_logger("decision")
 

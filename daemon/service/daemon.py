@@ -30,12 +30,12 @@ from pathguard.decision.task import DecisionTask
 from pathguard.link import Vehicle
 from pathguard.link.state import PlaneMode
 from pathguard.logs import get_logger
+from pathguard.planning.worker import PlannerWorker
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
 from pathguard.service.flight_state import FlightStateStore
 from pathguard.service.narration import Narrator
-from pathguard.service.planner_worker import PlannerWorker
 
 log = get_logger("daemon")
 

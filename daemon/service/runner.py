@@ -93,7 +93,7 @@ def make_run_lidar(cfg: Config, vehicle_state: Callable[[], Any]) -> LidarDriver
     """The one place `pathguard run` builds its LIDAR: the configured hardware driver, or for
     ``driver = "sim"`` the simulated LIDAR over ``[lidar] world`` placed at the autopilot's Home
     and seen from the telemetry pose (so a SITL autopilot plus `pathguard run` is a whole bench)."""
-    from pathguard.drivers.factory import make_lidar
+    from pathguard.service.lidar_factory import make_lidar
 
     return make_lidar(cfg, vehicle_state)
 
@@ -135,7 +135,7 @@ class Runner:
     def _with_url(self, cfg: Config) -> Config:
         """``cfg`` as this run applies it: ``--connect`` over [autopilot] url, and the telemetry
         rate a simulated LIDAR's pose needs."""
-        from pathguard.drivers.factory import with_pose_telemetry
+        from pathguard.service.lidar_factory import with_pose_telemetry
 
         if self.url_override:
             cfg = replace(cfg, autopilot=replace(cfg.autopilot, url=self.url_override))

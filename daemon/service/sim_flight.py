@@ -26,18 +26,18 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pathguard.configuration import Config, load_config
-from pathguard.drivers.factory import with_pose_telemetry
-from pathguard.drivers.home_world import HomeWorld
-from pathguard.drivers.sim_lidar import SimLidar
-from pathguard.drivers.telemetry_pose import PoseSample, TelemetryPose, sample_of
 from pathguard.errors import first_cause
 from pathguard.logs import get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.report.route_png import draw_flight
 from pathguard.service.daemon import Daemon, MissionTargets
+from pathguard.service.lidar_factory import with_pose_telemetry
 from pathguard.sim.autopilot import SimAutopilot
+from pathguard.sim.home_world import HomeWorld
+from pathguard.sim.lidar import SimLidar
 from pathguard.sim.scenario import Scenario, load_scenario
+from pathguard.sim.telemetry_pose import PoseSample, TelemetryPose, sample_of
 
 log = get_logger("sim_flight")
 

@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from pathguard.drivers.emulators import Pty
+from pathguard.sim.emulators import Pty
 
 
 @pytest.fixture

@@ -14,9 +14,9 @@ import pytest
 from pathguard.configuration import LidarConfig
 from pathguard.drivers.base import LidarDriver, Reading
 from pathguard.drivers.benewake import TFminiDriver
-from pathguard.drivers.emulators import Pty, SF45BEmulator, TFminiEmulator
 from pathguard.drivers.lightware import MSG_STREAM, MSG_UPDATE_RATE, SF45BDriver
 from pathguard.drivers.pointing import PointingSchedule
+from pathguard.sim.emulators import Pty, SF45BEmulator, TFminiEmulator
 
 
 async def collect(driver: LidarDriver, n: int, timeout_s: float = 5.0) -> list[Reading]:

@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from pathguard.drivers.emulators import Pty, SF45BEmulator, TFminiEmulator
+from pathguard.sim.emulators import Pty, SF45BEmulator, TFminiEmulator
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:

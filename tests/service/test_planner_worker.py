@@ -7,7 +7,7 @@ import asyncio
 import numpy as np
 import pytest
 
-from pathguard.service.planner_worker import PlanJob, PlannerWorker, WorkerUnavailable
+from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 
 
 def job(epoch: int, n: int = 30, deadline_s: float = 0.2, **kw) -> PlanJob:
@@ -77,7 +77,7 @@ async def test_worker_runs_niced_below_the_daemon():
     """Planning is background work: the worker's niceness is the daemon's plus WORKER_NICE."""
     import os
 
-    from pathguard.service.planner_worker import WORKER_NICE
+    from pathguard.planning.worker import WORKER_NICE
 
     async with PlannerWorker(margin_s=2.0) as worker:
         assert min(19, os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICE) == os.getpriority(
@@ -108,7 +108,7 @@ async def test_a_slow_answer_is_waited_for_and_a_cancelled_one_comes_at_once():
 async def test_a_restart_that_times_out_is_worker_unavailable(monkeypatch):
     """The worker dies and its replacement does not say ready in time: the caller gets
     WorkerUnavailable (its NN fallback), not a TimeoutError from inside the restart."""
-    from pathguard.service import planner_worker
+    from pathguard.planning import worker as planner_worker
 
     async with PlannerWorker(margin_s=2.0) as worker:
         worker.kill()

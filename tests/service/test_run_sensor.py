@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from pathguard.drivers.emulators import Pty, TFminiEmulator
+from pathguard.sim.emulators import Pty, TFminiEmulator
 from pathguard.testing import NotifyListener
 
 from .run_kit import link_url, new_port, sim_autopilot, start_run, stop_gracefully, write_config

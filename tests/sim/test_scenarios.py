@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from pathguard.configuration import LidarConfig
-from pathguard.drivers.sim_lidar import Pose, SimLidar
 from pathguard.errors import ScenarioError
+from pathguard.sim.lidar import Pose, SimLidar
 from pathguard.sim.scenario import SCENARIO_DIR, load_scenario
 
 SHIPPED = sorted(SCENARIO_DIR.glob("*.toml"))

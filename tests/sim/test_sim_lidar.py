@@ -10,7 +10,7 @@ import numpy as np
 
 from pathguard.configuration import LidarConfig
 from pathguard.drivers.base import LidarDriver
-from pathguard.drivers.sim_lidar import Pose, SimLidar, static_world_driver
+from pathguard.sim.lidar import Pose, SimLidar, static_world_driver
 from pathguard.sim.scenario import load_scenario
 from pathguard.sim.world import Cylinder, World
 

@@ -15,11 +15,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pathguard.drivers.home_world import place_scenario
 from pathguard.link.state import Home, PlaneMode
 from pathguard.service.narration import narration
 from pathguard.service.sim_flight import SimFlight
 from pathguard.sim.autopilot import SimAutopilot
+from pathguard.sim.home_world import place_scenario
 from pathguard.sim.scenario import load_scenario
 
 SPEEDUP = 20.0

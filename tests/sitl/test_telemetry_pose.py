@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 from pathguard.configuration import Config, LidarConfig
-from pathguard.drivers.factory import make_lidar, with_pose_telemetry
-from pathguard.drivers.home_world import HomeWorld, place_scenario
-from pathguard.drivers.sim_lidar import SimLidar
-from pathguard.drivers.telemetry_pose import MAX_CARRY_S, POSE_STREAM_HZ, STALE_S, TelemetryPose
 from pathguard.geodesy import LocalFrame
 from pathguard.link.state import Home, VehicleState
 from pathguard.service.daemon import MissionTargets
+from pathguard.service.lidar_factory import make_lidar, with_pose_telemetry
 from pathguard.service.sim_flight import scenario_targets
+from pathguard.sim.home_world import HomeWorld, place_scenario
+from pathguard.sim.lidar import SimLidar
 from pathguard.sim.scenario import load_scenario
+from pathguard.sim.telemetry_pose import MAX_CARRY_S, POSE_STREAM_HZ, STALE_S, TelemetryPose
 from pathguard.sim.world import Cylinder, World
 
 CFG = LidarConfig()

@@ -39,7 +39,7 @@ def deny(syscalls: list[str]) -> None:
 
 
 async def worker_niceness() -> dict:
-    from pathguard.service.planner_worker import PlannerWorker
+    from pathguard.planning.worker import PlannerWorker
 
     async with PlannerWorker(margin_s=2.0) as worker:
         return {"daemon_nice": os.getpriority(os.PRIO_PROCESS, 0),

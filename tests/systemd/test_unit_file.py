@@ -132,7 +132,7 @@ def test_the_planner_worker_is_niced_under_the_units_system_call_filter(tmp_path
     """The worker runs under seccomp rules that deny what the unit's SystemCallFilter denies of
     @privileged and @resources (EPERM, as SystemCallErrorNumber=): with the shipped unit it is
     niced WORKER_NICE below the daemon; with setpriority denied it is not, and says why."""
-    from pathguard.service.planner_worker import WORKER_NICE
+    from pathguard.planning.worker import WORKER_NICE
 
     text = render_unit(PATHGUARD)
     if unit != "shipped":

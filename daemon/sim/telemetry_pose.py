@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from pathguard.drivers.sim_lidar import Pose
+from pathguard.sim.lidar import Pose
 
 POSE_STREAM_HZ = 25.0  # position/attitude rate the pose needs: a 25 m/s aircraft moves 1 m between samples
 MAX_CARRY_S = 1.0  # autopilot seconds a pose is carried past its sample at most (then held)

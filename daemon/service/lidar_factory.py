@@ -15,7 +15,7 @@ from pathguard.drivers.pointing import PointingSchedule
 from pathguard.errors import NotAvailableError
 
 DRIVERS = ("tfmini", "sf45b", "lidarlite", "sim")
-SIM_MODULE = "pathguard.drivers.sim_lidar"
+SIM_MODULE = "pathguard.sim.lidar"
 
 
 def pointing_schedule(config: LidarConfig, t0: float = 0.0) -> PointingSchedule:
@@ -45,7 +45,7 @@ def make_driver(config: LidarConfig, *, driver: str | None = None, port: str | N
                                max_range_m=config.max_range_m, schedule=pointing_schedule(config), **extra)
     if name == "sim":
         if importlib.util.find_spec(SIM_MODULE) is None:
-            raise NotAvailableError("the simulated LIDAR (drivers/sim_lidar.py) is not in this build")
+            raise NotAvailableError("the simulated LIDAR (daemon/sim/lidar.py) is not in this build")
         module = importlib.import_module(SIM_MODULE)
         factory = getattr(module, "static_world_driver", None)
         if factory is None:
@@ -57,7 +57,7 @@ def make_driver(config: LidarConfig, *, driver: str | None = None, port: str | N
 def with_pose_telemetry(cfg: Config) -> Config:
     """``cfg`` asking the autopilot for the telemetry rate the simulated LIDAR's pose needs
     (``[lidar] driver = "sim"``; unchanged otherwise): apply before the link connects."""
-    from pathguard.drivers.telemetry_pose import POSE_STREAM_HZ
+    from pathguard.sim.telemetry_pose import POSE_STREAM_HZ
 
     if cfg.lidar.driver != "sim" or cfg.autopilot.stream_rate_hz >= POSE_STREAM_HZ:
         return cfg
@@ -76,10 +76,10 @@ def make_lidar(cfg: Config, vehicle_state: Callable[[], Any], reading_clock: Cal
     """
     if cfg.lidar.driver != "sim":
         return make_driver(cfg.lidar)
-    from pathguard.drivers.home_world import HomeWorld
-    from pathguard.drivers.sim_lidar import SimLidar
-    from pathguard.drivers.telemetry_pose import TelemetryPose
+    from pathguard.sim.home_world import HomeWorld
+    from pathguard.sim.lidar import SimLidar
     from pathguard.sim.scenario import Scenario, load_scenario
+    from pathguard.sim.telemetry_pose import TelemetryPose
 
     scenario = load_scenario(cfg.resolve(cfg.lidar.world)) if cfg.lidar.world else Scenario()
 
