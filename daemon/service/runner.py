@@ -54,6 +54,7 @@ FLUSH_PERIOD_S = 1.0
 ROTATE_PERIOD_S = 60.0
 LINK_MARGIN_S = 35.0  # planner worker start-up (spawn + imports on a slow board) before the link wait
 EXIT_OK, EXIT_FAILURE = 0, 1
+ADOPTED_LIDAR_GRACE_S = 1.0  # after adopting a flight, the LIDAR gets this long before READY goes without it
 FORCED_EXIT_MARGIN_S = 0.8  # stop_timeout_s + this stays below the 5 s a stop may take
 
 
@@ -286,7 +287,17 @@ class Runner:
             await asyncio.sleep(0.05)
         self.status(f"waiting for LIDAR readings ({cfg.lidar.driver})")
         deadline = time.monotonic() + cfg.service.lidar_timeout_s
+        adopted_at: float | None = None
         while self.daemon.reader.readings == 0:
+            decision = self.daemon.decision
+            adopted = decision is not None and decision.adopted is not None and self.daemon.ready.is_set()
+            if adopted_at is None and adopted:
+                adopted_at = time.monotonic()
+            if adopted_at is not None and time.monotonic() - adopted_at > ADOPTED_LIDAR_GRACE_S:
+                # A flight in progress was adopted: stopping for want of a sensor would leave it with no
+                # avoidance at all; its failsafe answers the silent LIDAR.
+                self._send_ready(f"autopilot link up on {cfg.autopilot.url}, flight adopted, lidar NOT delivering")
+                return
             if time.monotonic() > deadline:
                 raise RunError(f"no LIDAR readings from the {cfg.lidar.driver} driver within "
                                f"{cfg.service.lidar_timeout_s:g} s (set [service] ready_when = 'link' "

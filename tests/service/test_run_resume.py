@@ -201,3 +201,60 @@ def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, 
     adopted = adoptions(runs_events)
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
+
+
+@pytest.mark.timeout(300)
+def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: Path) -> None:
+    """A TFmini on a pseudo-terminal goes quiet in cruise: the failsafe raises the mission by
+    failsafe_raise_m; SIGKILL, restart with the sensor still quiet: the restart adopts the raised
+    mission and the failsafe with it (no upload, the altitude kept), and lowers it only once the
+    sensor delivers again; the flight completes."""
+    from pathguard.sim.emulators import Pty, TFminiEmulator
+
+    plain = REPO / "config" / "scenarios" / "no_obstacle.toml"
+    scenario = load_scenario(plain)
+    cruise, raised = scenario.mission.cruise_alt_m, scenario.mission.cruise_alt_m + 30.0
+    pty = Pty.open()
+    emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
+    emulator.start()
+    config = write_config(tmp_path, f'[lidar]\ndriver = "tfmini"\nport = "{pty.path}"\nrate_hz = 100.0\n'
+                          '[avoidance]\nlidar_failsafe = "continue_raised"\nfailsafe_raise_m = 30.0\n',
+                          mission=scenario_mission_file(tmp_path, plain), service="start_mission = true")
+    port = new_port()
+    runs = []
+    try:
+        with sim_autopilot(port, scenario=plain, speedup=SPEEDUP) as sim:
+            def waypoint_alts() -> list[float]:
+                return [it.z for it in sim.mission_items()[1:] if it.command == 16 and it.frame == 3]
+
+            first = start_run(tmp_path, config, link_url(port), None)
+            runs.append(first)
+            _wait(lambda: sim.truth.mode == 10 and sim.truth.mission_current >= 3 and sim.truth.alt_rel_m > cruise - 5,
+                  120.0, "cruise", first)
+            emulator.stop()
+            _wait(lambda: waypoint_alts() and all(abs(z - raised) < 0.1 for z in waypoint_alts()), 30.0,
+                  "the raised mission on board", first)
+            first.proc.send_signal(signal.SIGKILL)
+            first.wait(10)
+            second = start_run(tmp_path, config, link_url(port), None)
+            runs.append(second)
+            time.sleep(4.0)  # 20 s simulated with the sensor still quiet
+            alts_quiet, alt_quiet = waypoint_alts(), sim.truth.alt_rel_m
+            emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
+            emulator.start()
+            code = second.wait(200)
+            alts_end = waypoint_alts()
+    finally:
+        for run in runs:
+            run.kill()
+        emulator.stop()
+        pty.close()
+    assert 0 == code, runs[-1].output()[-3000:]
+    events = read_events(record_folders(tmp_path)[-1])
+    kinds = [e["kind"] for e in events]
+    adopted = next(e for e in events if e["kind"] == "adopted")
+    assert ("state_plan", "continue_raised") == (adopted["how"], adopted["failsafe"])
+    assert all(abs(z - raised) < 0.1 for z in alts_quiet) and alt_quiet > raised - 10.0, (alts_quiet, alt_quiet)
+    assert "failsafe_cleared" in kinds and "home_reached" in kinds
+    assert "upload" not in kinds[:kinds.index("failsafe_cleared")]  # nothing lowered it while the sensor was out
+    assert all(abs(z - cruise) < 0.1 for z in alts_end)  # lowered once it delivered again
