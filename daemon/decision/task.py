@@ -28,6 +28,7 @@ import numpy as np
 
 from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, route_blocked
+from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reroute import heading_vector, plan_reroute
 from pathguard.decision.resume import (
@@ -40,7 +41,7 @@ from pathguard.decision.resume import (
 )
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
-from pathguard.link.missions import build_mission_items, compare_missions, with_home_passes
+from pathguard.link.missions import compare_missions
 from pathguard.link.state import PlaneMode, VehicleState
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 from pathguard.logs import get_logger
@@ -115,8 +116,7 @@ class DecisionTask:
         self.autostart = autostart
         self.table = DecisionTable(cfg.avoidance.table)
         self.obstacles = ObstacleMap(ttl_s=cfg.avoidance.obstacle_ttl_s)
-        self.epoch = 0
-        self.plan: RoutePlan | None = None
+        self.mission = MissionOwner(cfg, vehicle, events)  # the only one that changes the mission on board
         self.initial_plan: RoutePlan | None = None
         self.replanned: list[RoutePlan] = []
         self.temporary_xy: list[tuple[float, float]] = []
@@ -130,7 +130,6 @@ class DecisionTask:
         self.replans = 0
         self.failsafe: str | None = None
         self._flow: asyncio.Task | None = None
-        self._commanded_mode: int | None = None
         self._reached_count = 0
         self._last_mode: int | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
@@ -139,21 +138,25 @@ class DecisionTask:
         self._holds: set[asyncio.Task] = set()  # reflex surface overrides being held
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
         self.failsafes = 0
-        self.uploads: dict[str, int] = {}  # upload outcomes, counted
-        self.upload_retries = 0
         self._unhealthy_since: tuple[float, float] | None = None  # (reading clock, wall) it went unhealthy
-        # A reroute plan still to upload: (plan, the item to resume AUTO at, or None: its head flies already).
-        self._pending: tuple[RoutePlan, int | None] | None = None
-        self._pending_try_t = 0.0
         self._progress: tuple[int, int] | None = None  # (id of the plan in force, mission_current) last seen
         self._link_ok_seen: bool | None = None
         self._recoveries_seen = 0
         self._reboots_seen = 0
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
-        self._auto_seq: int | None = None  # the last mission item seen current in AUTO
         self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
-        self.uploading: RoutePlan | None = None  # the plan whose upload began last
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
+
+    # The mission owner's state, under the names the decision layers use.
+    plan = property(lambda self: self.mission.plan, lambda self, v: setattr(self.mission, "plan", v))
+    epoch = property(lambda self: self.mission.epoch, lambda self, v: setattr(self.mission, "epoch", v))
+    _pending = property(lambda self: self.mission.pending, lambda self, v: setattr(self.mission, "pending", v))
+    _pending_try_t = property(lambda self: self.mission.pending_try_t,
+                              lambda self, v: setattr(self.mission, "pending_try_t", v))
+    _commanded_mode = property(lambda self: self.mission.commanded_mode,
+                               lambda self, v: setattr(self.mission, "commanded_mode", v))
+    _auto_seq = property(lambda self: self.mission.auto_seq, lambda self, v: setattr(self.mission, "auto_seq", v))
+    uploading = property(lambda self: self.mission.uploading)
 
     # ------------------------------------------------------------------ geometry helpers
     @property
@@ -176,20 +179,6 @@ class DecisionTask:
             if r > 1.0:
                 out.append((x, y, r))
         return out
-
-    def _legs_to_items(self, legs: list[Leg], *, takeoff: bool):
-        mission_cfg = replace(self.cfg.mission, takeoff=takeoff)
-        route = [(leg.xy[0], leg.xy[1], leg.alt_m if leg.alt_m is not None else self.cfg.mission.cruise_alt_m)
-                 for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
-        return build_mission_items(route, mission_cfg, self.vehicle.frame)
-
-    def _with_frame(self, legs: list[Leg], *, takeoff: bool) -> list[Leg]:
-        """The legs as they map onto mission seq 1..N: a takeoff first (then over Home, when the tour is
-        to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
-        (a waypoint over Home, then NAV_RETURN_TO_LAUNCH)."""
-        head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
-        tour = with_home_passes(legs, Leg("home", (0.0, 0.0)), self.cfg.mission, takeoff=takeoff)
-        return [*head, *tour, Leg("return", (0.0, 0.0))]
 
     # ------------------------------------------------------------------ start-up
     async def start_mission(self) -> None:
@@ -216,48 +205,18 @@ class DecisionTask:
             order, waypoints, index = [order[0], *order[:0:-1]], waypoints[::-1], index[::-1]
         tp_of_point = {i + 1: i for i in range(len(self.tps_xy))}
         legs = legs_from_route(waypoints[1:-1], index[1:-1], tp_of_point)
-        plan = RoutePlan(self.epoch, "initial", tuple(self._with_frame(legs, takeoff=self.cfg.mission.takeoff)))
+        plan = RoutePlan(self.epoch, "initial", tuple(self.mission.framed(legs, takeoff=self.cfg.mission.takeoff)))
         self.events.emit("plan", source="initial", algorithm=source, order=[self.labels[i - 1] for i in order[1:]],
                          length_m=round(float(length_m), 1))
-        if not await self._activate(plan, takeoff=self.cfg.mission.takeoff):
+        if not await self.mission.activate(plan, takeoff=self.cfg.mission.takeoff):
             # Nothing verified is in force: no "ready", no AUTO; the service fails and is restarted.
             last = self.events.of_kind("upload")[-1:] or [{}]
             raise MissionError(f"start_mission(): the mission could not be verified on the autopilot "
                                f"(last upload: {last[0].get('outcome', 'none')})")
         self.initial_plan = plan
         if self.autostart:
-            await self.vehicle.start_mission(1)
-            self._commanded_mode = PlaneMode.AUTO
+            await self.mission.start(1)
             self.events.emit("mission_started", items=len(plan.legs) + 1)
-
-    async def _activate(self, plan: RoutePlan, *, takeoff: bool = False) -> bool:
-        """Upload and verify ``plan``; it becomes the plan in force only once verified."""
-        items = self._legs_to_items(list(plan.legs), takeoff=takeoff)
-        self.uploading = plan  # persisted: a restart during the upload recognises this mission on board
-        for attempt in (1, 2):
-            result = await self.vehicle.upload_mission(items)
-            self.uploads[result.outcome] = self.uploads.get(result.outcome, 0) + 1
-            self.events.emit("upload", source=plan.source, epoch=plan.epoch, items=len(items),
-                             verified=result.verified, outcome=result.outcome, upload_ms=round(result.upload_ms, 1),
-                             verify_ms=round(result.verify_ms, 1), attempt=attempt,
-                             restored_last_verified=result.restored_last_verified)
-            if result.verified:
-                self.plan = plan
-                return True
-            if result.outcome in ("superseded", "closed") or plan.epoch != self.epoch:
-                return False
-            self.upload_retries += 1  # a NACK or a timeout may be passing: once more before giving up
-        if self._link_loitered() and (self._pending is None or self._pending[1] is not None):
-            # The link parked the aircraft in LOITER (AUTO would have flown an unverified mission):
-            # the tick uploads the newest such plan again and resumes AUTO at the item it was flying.
-            seq = self._seq_in(plan, self.plan, self._auto_seq or 1) if self.plan is not None else 1
-            self._pending, self._pending_try_t = (plan, seq), time.monotonic()
-            self.events.emit("upload_failed_loiter", source=plan.source, epoch=plan.epoch, resume_seq=seq)
-        return False
-
-    def _link_loitered(self) -> bool:
-        """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""
-        return getattr(self.vehicle, "commanded_mode", None) == PlaneMode.LOITER != self._commanded_mode
 
     # ------------------------------------------------------------------ a restart in flight
     def snapshot(self) -> dict[str, Any]:
@@ -295,7 +254,7 @@ class DecisionTask:
             candidate = plan_from_state(state.get(key))
             if candidate is not None:
                 takeoff = bool(candidate.legs) and candidate.legs[0].role == "takeoff"
-                if not compare_missions(self._legs_to_items(list(candidate.legs), takeoff=takeoff), items):
+                if not compare_missions(self.mission.items(list(candidate.legs), takeoff=takeoff), items):
                     plan, how = replace(candidate, epoch=self.epoch), f"state_{key}"
                     break
         if plan is None and not state and len(items) > 1:
@@ -327,8 +286,7 @@ class DecisionTask:
             await self._resume_route("adopted " + ("GUIDED detour" if s.custom_mode == PlaneMode.GUIDED
                                                    else "route blocked" if blocked else "unknown mission"))
         elif s.custom_mode == PlaneMode.LOITER and self.remaining and self.failsafe is None:
-            await self.vehicle.resume_auto(self._auto_seq or s.mission_current or 1)
-            self._commanded_mode = PlaneMode.AUTO
+            await self.mission.resume_auto(self._auto_seq or s.mission_current or 1)
 
     async def _download_on_board(self) -> list[Any]:
         """The mission on board. An upload cut off by the restart keeps ArduPlane receiving, and
@@ -353,11 +311,10 @@ class DecisionTask:
                            obstacles=self._circles(points))
         legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
                                {k + 1: tp for k, tp in enumerate(remaining)})
-        plan = RoutePlan(self.epoch, "resume", tuple(self._with_frame(legs, takeoff=False)))
+        plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False)))
         self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"])
-        if await self._activate(plan):
-            await self.vehicle.resume_auto(1)
-            self._commanded_mode = PlaneMode.AUTO
+        if await self.mission.activate(plan):
+            await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
         else:
             self._pending, self._pending_try_t = (plan, 1), time.monotonic()
@@ -488,7 +445,7 @@ class DecisionTask:
         # The mission's own RTL home (every TP visited) is still our flight: an obstacle on the way is avoided.
         modes = (PlaneMode.AUTO, PlaneMode.GUIDED, PlaneMode.RTL) if self._mission_rtl else (
             PlaneMode.AUTO, PlaneMode.GUIDED)
-        if self._link_loitered():  # parked by a failed upload, not by a pilot: still our flight
+        if self.mission.link_loitered():  # parked by a failed upload, not by a pilot: still our flight
             modes = (*modes, PlaneMode.LOITER)
         return (not self.standing_down and self.plan is not None and s.armed and s.position_valid
                 and math.isfinite(s.e_m) and s.custom_mode in modes and s.alt_rel_m > 5.0)
@@ -631,7 +588,7 @@ class DecisionTask:
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
             nn_plan = self._nn_plan(epoch, rr, remaining, detour) if remaining else RoutePlan(epoch, "nn", tuple(
-                self._with_frame([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
+                self.mission.framed([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
             self._pending, self._pending_try_t = (nn_plan, 1), time.monotonic()
             try:
@@ -648,14 +605,13 @@ class DecisionTask:
             def only_head_flies() -> bool:  # ... and the whole route is still to follow
                 return self.plan is head and head is not nn_plan and epoch == self.epoch
 
-            nn_active = await self._activate(head)
+            nn_active = await self.mission.activate(head)
             if epoch != self.epoch:  # a newer situation arrived during the upload: its flow flies, not this
                 self.events.emit("plan_discarded", source="nn", epoch=epoch, current=self.epoch)
                 return
             if nn_active:
-                await self.vehicle.resume_auto(1)
+                await self.mission.resume_auto(1)
                 self._pending = (nn_plan, None) if head is not nn_plan else None
-                self._commanded_mode = PlaneMode.AUTO
                 self.latency.nn.append(time.monotonic() - t_reading)
                 self.events.emit("nn_active", epoch=epoch, ms=round((time.monotonic() - t_reading) * 1000, 1),
                                  items=len(head.legs) + 1)
@@ -679,16 +635,15 @@ class DecisionTask:
             if sga is None and only_head_flies():
                 await self._extend(nn_plan)
             if sga is not None and epoch == self.epoch:
-                sga_plan = RoutePlan(epoch, "sga", tuple(self._with_frame(sga, takeoff=False)))
-                if await self._activate(sga_plan) and epoch != self.epoch:
+                sga_plan = RoutePlan(epoch, "sga", tuple(self.mission.framed(sga, takeoff=False)))
+                if await self.mission.activate(sga_plan) and epoch != self.epoch:
                     self.events.emit("plan_discarded", source="sga", epoch=epoch, current=self.epoch)
                 elif self.plan is sga_plan:
                     self._pending = None  # the whole NN route is not wanted any more
                     if nn_active:  # same first items as the NN route: the item flown now stays current
-                        await self._keep_place(sga_plan, sga_plan)
+                        await self.mission.keep_place(sga_plan, sga_plan)
                     else:
-                        await self.vehicle.resume_auto(1)
-                        self._commanded_mode = PlaneMode.AUTO
+                        await self.mission.resume_auto(1)
                     self.replans += 1
                     self.replanned.append(sga_plan)
                     self.latency.sga.append(time.monotonic() - t_reading)
@@ -703,15 +658,15 @@ class DecisionTask:
         first_tp = next((i for i, leg in enumerate(plan.legs) if leg.role == "tp"), None)
         if first_tp is None:
             return plan
-        return RoutePlan(plan.epoch, plan.source, tuple(self._with_frame(list(plan.legs[:first_tp + 1]),
+        return RoutePlan(plan.epoch, plan.source, tuple(self.mission.framed(list(plan.legs[:first_tp + 1]),
                                                                          takeoff=False)))
 
     async def _extend(self, plan: RoutePlan) -> None:
         """Replace the short head mission by the whole route it begins (same first items), keeping the
         item being flown current."""
-        if await self._activate(plan) and self.plan is plan:
+        if await self.mission.activate(plan) and self.plan is plan:
             self._pending = None
-            await self._keep_place(plan, plan)
+            await self.mission.keep_place(plan, plan)
 
     def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
         """Points of the route after the detour: the NN's next TP first, the other TPs, Home last."""
@@ -741,7 +696,7 @@ class DecisionTask:
         route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
                            obstacles=self._circles(points))
         legs = detour + self._route_legs(route.waypoints_xy, route.point_index, order)
-        return RoutePlan(epoch, "nn", tuple(self._with_frame(legs, takeoff=False)))
+        return RoutePlan(epoch, "nn", tuple(self.mission.framed(legs, takeoff=False)))
 
     async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the
@@ -793,7 +748,7 @@ class DecisionTask:
                 await asyncio.wait_for(started.wait(), REFLEX_S)
                 return
             lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
-            self._commanded_mode = PlaneMode.GUIDED
+            self.mission.guided()
             await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m))
         finally:
             sent = self.vehicle.sent_monotonic("RC_CHANNELS_OVERRIDE" if override else "COMMAND_INT")
@@ -845,8 +800,7 @@ class DecisionTask:
                      for o in self.obstacles.obstacles if o.id in m.obstacles)
         if now - m.clear_since_s >= CLIMB_CLEAR_S and behind and m.epoch == self.epoch:
             self.manoeuvre = None
-            await self.vehicle.resume_auto(m.resume_seq or 1)
-            self._commanded_mode = PlaneMode.AUTO
+            await self.mission.resume_auto(m.resume_seq or 1)
             self.events.emit("manoeuvre_done", manoeuvre="climb", epoch=m.epoch, resume_seq=m.resume_seq)
 
     async def _retry_pending(self, s: VehicleState) -> None:
@@ -864,10 +818,9 @@ class DecisionTask:
         if seq is None:  # the head of this route flies already: the whole route, keeping the current item
             await self._extend(plan)
             return
-        if await self._activate(plan) and self._pending is pending:
+        if await self.mission.activate(plan) and self._pending is pending:
             self._pending = None
-            await self.vehicle.resume_auto(seq)
-            self._commanded_mode = PlaneMode.AUTO
+            await self.mission.resume_auto(seq)
             self.events.emit("nn_active" if plan.source == "nn" else "plan_active", source=plan.source,
                              epoch=plan.epoch, retried=True)
 
@@ -880,12 +833,11 @@ class DecisionTask:
             return
         self._reboot_resume = None
         try:
-            await self.vehicle.resume_auto(seq)
+            await self.mission.resume_auto(seq)
         except Exception as exc:
             self._reboot_resume = seq  # the autopilot is still starting: next tick
             log.warning("reboot_resume_failed", error=str(exc))
             return
-        self._commanded_mode = PlaneMode.AUTO
         self.events.emit("resume", reason="autopilot rebooted", seq=seq)
 
     async def _check_lidar_health(self, s: VehicleState) -> None:
@@ -913,46 +865,30 @@ class DecisionTask:
             if action == "continue_raised" and self.plan is not None:
                 await self._reupload_with_altitude(0.0, "failsafe_cleared")
             elif action in ("loiter", "rtl") and self.plan is not None and self.remaining:
-                await self.vehicle.resume_auto(s.mission_current or 1)
-                self._commanded_mode = PlaneMode.AUTO
+                await self.mission.resume_auto(s.mission_current or 1)
 
     async def _apply_failsafe(self, s: VehicleState) -> None:
         if self.failsafe == "continue_raised":
             await self._reupload_with_altitude(self.cfg.avoidance.failsafe_raise_m, "failsafe")
         elif self.failsafe == "loiter":
-            self._commanded_mode = PlaneMode.LOITER
-            await self.vehicle.set_mode(PlaneMode.LOITER)
+            await self.mission.set_mode(PlaneMode.LOITER)
         elif self.failsafe == "rtl":
-            self._commanded_mode = PlaneMode.RTL
-            await self.vehicle.set_mode(PlaneMode.RTL)
+            await self.mission.set_mode(PlaneMode.RTL)
 
     async def _reupload_with_altitude(self, raise_m: float, source: str) -> None:
         plan = self.plan
         alt = self.cfg.mission.cruise_alt_m + raise_m
         legs = [replace(leg, alt_m=alt) for leg in plan.legs if leg.role in ("home", "tp", "temp", "detour")]
-        new = RoutePlan(plan.epoch, source, tuple(self._with_frame(legs, takeoff=False)))
-        if await self._activate(new):
-            await self._keep_place(plan, new)
-
-    @staticmethod
-    def _seq_in(new: RoutePlan, old: RoutePlan, seq: int) -> int:
-        """Item ``seq`` of ``old`` as numbered in ``new`` (the same legs, a takeoff item more or less)."""
-        def offset(p: RoutePlan) -> int:
-            return 1 if p.legs and p.legs[0].role == "takeoff" else 0
-        return max(1, min(seq - offset(old) + offset(new), len(new.legs)))
-
-    async def _keep_place(self, old: RoutePlan, new: RoutePlan) -> None:
-        """After ``new`` replaced ``old`` on board: the item flown now, read after the upload (the
-        aircraft flew on during it; ArduPlane keeps the current index through an upload), stays current."""
-        current = self.vehicle.state.mission_current or 1
-        await self.vehicle.set_current_item(self._seq_in(new, old, current))
+        new = RoutePlan(plan.epoch, source, tuple(self.mission.framed(legs, takeoff=False)))
+        if await self.mission.activate(new):
+            await self.mission.keep_place(plan, new)
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict[str, Any]:
         return {"tps_planned": len(self.tps_xy), "tps_visited": [self.labels[i] for i in self.visited],
                 "home_reached": self.home_reached, "reroutes": self.reroutes, "replans": self.replans,
                 "latency_ms": self.latency.summary(), "failsafes": self.failsafes,
-                "uploads": dict(self.uploads), "upload_retries": self.upload_retries,
+                **self.mission.summary(),
                 "worker_restarts": getattr(self.worker, "restarts", 0), "lidar": self._lidar_summary(),
                 "link": self._link_summary(),
                 "obstacles_sensed": [o.as_dict() for o in self.obstacles.obstacles]}

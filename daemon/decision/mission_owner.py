@@ -1,0 +1,118 @@
+"""The one owner of the mission on board: it alone uploads, verifies, sets the current item,
+changes the mode on a mission's behalf, and holds the epoch every plan is judged by.
+
+A plan becomes the plan in force only once the autopilot holds it verified; a plan of an older
+epoch than the newest situation is never made to fly; an upload that fails while the link had to
+park the aircraft in LOITER is kept as pending, retried by the decision task's tick, and AUTO is
+resumed at the item that was being flown. Which item that is survives a change of numbering (a
+takeoff item more or less) through ``seq_in``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+from pathguard.configuration import Config
+from pathguard.decision.active_route import Leg, RoutePlan
+from pathguard.link.missions import build_mission_items, with_home_passes
+from pathguard.link.state import PlaneMode
+from pathguard.report.events import EventLog
+
+
+class MissionOwner:
+    def __init__(self, cfg: Config, vehicle: Any, events: EventLog) -> None:
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.events = events
+        self.epoch = 0  # bumped by every situation change; a plan of an older epoch never flies
+        self.plan: RoutePlan | None = None  # verified on board
+        self.uploading: RoutePlan | None = None  # the plan whose upload began last
+        # A plan still to upload: (plan, the item to resume AUTO at, or None: its head flies already).
+        self.pending: tuple[RoutePlan, int | None] | None = None
+        self.pending_try_t = 0.0
+        self.uploads: dict[str, int] = {}  # upload outcomes, counted
+        self.upload_retries = 0
+        self.commanded_mode: int | None = None  # the last mode pathguard put the aircraft in
+        self.auto_seq: int | None = None  # the last mission item seen current in AUTO
+
+    # ------------------------------------------------------------------ layout
+    def items(self, legs: list[Leg], *, takeoff: bool) -> list[Any]:
+        """The mission items for ``legs`` (takeoff first when asked, the return last)."""
+        mission_cfg = replace(self.cfg.mission, takeoff=takeoff)
+        route = [(leg.xy[0], leg.xy[1], leg.alt_m if leg.alt_m is not None else self.cfg.mission.cruise_alt_m)
+                 for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
+        return build_mission_items(route, mission_cfg, self.vehicle.frame)
+
+    def framed(self, legs: list[Leg], *, takeoff: bool) -> list[Leg]:
+        """The legs as they map onto mission seq 1..N: a takeoff first (then over Home, when the tour is
+        to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
+        (a waypoint over Home, then NAV_RETURN_TO_LAUNCH)."""
+        head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
+        tour = with_home_passes(legs, Leg("home", (0.0, 0.0)), self.cfg.mission, takeoff=takeoff)
+        return [*head, *tour, Leg("return", (0.0, 0.0))]
+
+    @staticmethod
+    def seq_in(new: RoutePlan, old: RoutePlan, seq: int) -> int:
+        """Item ``seq`` of ``old`` as numbered in ``new`` (the same legs, a takeoff item more or less)."""
+        def offset(p: RoutePlan) -> int:
+            return 1 if p.legs and p.legs[0].role == "takeoff" else 0
+        return max(1, min(seq - offset(old) + offset(new), len(new.legs)))
+
+    # ------------------------------------------------------------------ the mission on board
+    async def activate(self, plan: RoutePlan, *, takeoff: bool = False) -> bool:
+        """Upload and verify ``plan``; it becomes the plan in force only once verified."""
+        items = self.items(list(plan.legs), takeoff=takeoff)
+        self.uploading = plan  # persisted: a restart during the upload recognises this mission on board
+        for attempt in (1, 2):
+            result = await self.vehicle.upload_mission(items)
+            self.uploads[result.outcome] = self.uploads.get(result.outcome, 0) + 1
+            self.events.emit("upload", source=plan.source, epoch=plan.epoch, items=len(items),
+                             verified=result.verified, outcome=result.outcome, upload_ms=round(result.upload_ms, 1),
+                             verify_ms=round(result.verify_ms, 1), attempt=attempt,
+                             restored_last_verified=result.restored_last_verified)
+            if result.verified:
+                self.plan = plan
+                return True
+            if result.outcome in ("superseded", "closed") or plan.epoch != self.epoch:
+                return False
+            self.upload_retries += 1  # a NACK or a timeout may be passing: once more before giving up
+        if self.link_loitered() and (self.pending is None or self.pending[1] is not None):
+            # The link parked the aircraft in LOITER (AUTO would have flown an unverified mission):
+            # the tick uploads the newest such plan again and resumes AUTO at the item it was flying.
+            seq = self.seq_in(plan, self.plan, self.auto_seq or 1) if self.plan is not None else 1
+            self.pending, self.pending_try_t = (plan, seq), time.monotonic()
+            self.events.emit("upload_failed_loiter", source=plan.source, epoch=plan.epoch, resume_seq=seq)
+        return False
+
+    def link_loitered(self) -> bool:
+        """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""
+        return getattr(self.vehicle, "commanded_mode", None) == PlaneMode.LOITER != self.commanded_mode
+
+    async def keep_place(self, old: RoutePlan, new: RoutePlan) -> None:
+        """After ``new`` replaced ``old`` on board: the item flown now, read after the upload (the
+        aircraft flew on during it; ArduPlane keeps the current index through an upload), stays current."""
+        current = self.vehicle.state.mission_current or 1
+        await self.vehicle.set_current_item(self.seq_in(new, old, current))
+
+    async def start(self, first_item: int = 1) -> None:
+        """Fly the verified mission from the ground: current item, arm, AUTO."""
+        self.commanded_mode = PlaneMode.AUTO
+        await self.vehicle.start_mission(first_item)
+
+    async def resume_auto(self, seq: int) -> None:
+        """AUTO at item ``seq`` of the plan in force."""
+        self.commanded_mode = PlaneMode.AUTO
+        await self.vehicle.resume_auto(seq)
+
+    async def set_mode(self, mode: int) -> None:
+        self.commanded_mode = mode
+        await self.vehicle.set_mode(mode)
+
+    def guided(self) -> None:
+        """A reposition is about to put the aircraft in GUIDED: pathguard's own mode change."""
+        self.commanded_mode = PlaneMode.GUIDED
+
+    def summary(self) -> dict[str, Any]:
+        return {"uploads": dict(self.uploads), "upload_retries": self.upload_retries}

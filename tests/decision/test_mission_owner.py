@@ -1,0 +1,126 @@
+"""The mission owner against the built-in autopilot over real MAVSDK: only a verified plan is in
+force, a stale epoch's failed upload is not retried, the flown item survives a renumbering, and a
+failed upload the link answered with LOITER is kept to retry at the item that was flown."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from pathguard.configuration import AutopilotConfig, Config, MissionConfig
+from pathguard.decision.active_route import Leg, RoutePlan
+from pathguard.decision.mission_owner import MissionOwner
+from pathguard.link import Vehicle
+from pathguard.link.state import PlaneMode
+from pathguard.report.events import EventLog
+from pathguard.service.sim_flight import free_udp_port
+from pathguard.sim.autopilot import SimAutopilot
+
+
+@dataclass
+class Rig:
+    vehicle: Vehicle
+    sim: SimAutopilot
+
+
+@pytest.fixture
+async def sim_rig() -> AsyncIterator[Rig]:
+    """Real MAVSDK over loopback UDP to the built-in autopilot."""
+    port = free_udp_port()
+    sim = SimAutopilot(f"udpout:127.0.0.1:{port}", warmup_s=0.5, speedup=4.0).start()
+    url = f"udpin://127.0.0.1:{port}"
+    vehicle = Vehicle(AutopilotConfig(url=url, connect_timeout_s=5.0, ready_timeout_s=15.0), MissionConfig())
+    try:
+        await vehicle.connect()
+        yield Rig(vehicle, sim)
+    finally:
+        await vehicle.close()
+        await asyncio.get_running_loop().run_in_executor(None, sim.stop)
+
+
+def tour(owner: MissionOwner, epoch: int, *, takeoff: bool, alt: float | None = None) -> RoutePlan:
+    legs = [Leg("tp", (0.0, 300.0), 0, alt), Leg("tp", (300.0, 300.0), 1, alt), Leg("tp", (300.0, 0.0), 2, alt)]
+    return RoutePlan(epoch, "test", tuple(owner.framed(legs, takeoff=takeoff)))
+
+
+def test_seq_in_maps_an_item_across_a_takeoff_more_or_less() -> None:
+    """Item k of a mission with a takeoff is item k-1 without it, and back; always within 1..N."""
+    owner = MissionOwner(Config(), vehicle=None, events=EventLog())
+    with_takeoff = RoutePlan(0, "a", (Leg("takeoff", (0, 0)), Leg("tp", (1, 1), 0), Leg("return", (0, 0))))
+    without = RoutePlan(0, "b", (Leg("tp", (1, 1), 0), Leg("return", (0, 0))))
+    assert 1 == owner.seq_in(without, with_takeoff, 2)
+    assert 2 == owner.seq_in(with_takeoff, without, 1)
+    assert 1 == owner.seq_in(without, with_takeoff, 1)  # the takeoff itself: the first item after it
+    assert 2 == owner.seq_in(without, with_takeoff, 99)
+
+
+async def test_a_verified_plan_is_in_force_and_a_rejected_stale_one_is_not_retried(sim_rig: Rig) -> None:
+    v, sim = sim_rig.vehicle, sim_rig.sim
+    await v.wait_ready()
+    events = EventLog()
+    owner = MissionOwner(Config(), v, events)
+    plan = tour(owner, 0, takeoff=True)
+    assert await owner.activate(plan, takeoff=True)
+    assert owner.plan is plan and owner.uploads == {"verified": 1}
+    owner.epoch = 2  # a newer situation: this plan's failure is not worth a second attempt
+    sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=10)
+    stale = tour(owner, 1, takeoff=False)
+    assert not await owner.activate(stale)
+    assert owner.plan is plan
+    assert 1 == len([e for e in events.of_kind("upload") if e["epoch"] == 1])
+
+
+async def test_keep_place_keeps_the_flown_item_across_a_renumbered_upload(sim_rig: Rig) -> None:
+    """Flying item 3 of a mission with a takeoff; the same legs raised and without the takeoff: item 2."""
+    v, sim = sim_rig.vehicle, sim_rig.sim
+    await v.wait_ready()
+    owner = MissionOwner(Config(), v, EventLog())
+    old = tour(owner, 0, takeoff=True)
+    assert await owner.activate(old, takeoff=True)
+    await v.set_current_item(3)
+    await v.wait_for(lambda s: s.mission_current == 3, 3.0, "item 3")
+    new = tour(owner, 0, takeoff=False, alt=80.0)
+    assert await owner.activate(new)
+    await owner.keep_place(old, new)
+    await v.wait_for(lambda s: s.mission_current == 2, 3.0, "item 2")
+    assert 2 == sim.truth.mission_current
+
+
+async def test_a_failed_upload_that_the_link_answered_with_loiter_is_kept_to_retry(sim_rig: Rig) -> None:
+    """In AUTO, every upload and the fallback NACKed: the link switches to LOITER, and the owner keeps
+    the plan as pending with the item being flown, renumbered for the new plan."""
+    v, sim = sim_rig.vehicle, sim_rig.sim
+    await v.wait_ready()
+    owner = MissionOwner(Config(), v, EventLog())
+    old = tour(owner, 0, takeoff=True)
+    assert await owner.activate(old, takeoff=True)
+    await v.arm()
+    await owner.resume_auto(3)
+    await v.wait_for(lambda s: s.custom_mode == PlaneMode.AUTO, 3.0, "AUTO")
+    owner.auto_seq = 3
+    v.last_verified_mission = None  # nothing to fall back on
+    sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=100)
+    new = tour(owner, 0, takeoff=False, alt=80.0)
+    assert not await owner.activate(new)
+    await v.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+    assert owner.link_loitered()
+    assert owner.pending is not None and (new, 2) == owner.pending
+
+
+def test_in_the_daemon_only_the_mission_owner_changes_the_mission_on_board() -> None:
+    """No daemon module but the mission owner (and the link it drives) uploads, sets the current item
+    or switches to AUTO; the CLI's `pathguard upload` and the link bench are tools of their own."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "daemon"
+    calls = re.compile(r"\b(?:vehicle|self\.vehicle|v)\.(upload_mission|set_current_item|resume_auto|start_mission)\(")
+    allowed = {"decision/mission_owner.py", "commands/upload.py", "bench/link.py"}
+    found = {str(p.relative_to(root)) for p in root.rglob("*.py") if calls.search(p.read_text())
+             and not str(p.relative_to(root)).startswith("link/")}
+    assert found <= allowed, found - allowed
+    assert "decision/mission_owner.py" in found
