@@ -45,12 +45,12 @@ class MissionOwner:
                  for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
         return build_mission_items(route, mission_cfg, self.vehicle.frame)
 
-    def framed(self, legs: list[Leg], *, takeoff: bool) -> list[Leg]:
+    def framed(self, legs: list[Leg], *, takeoff: bool, home_alt_m: float | None = None) -> list[Leg]:
         """The legs as they map onto mission seq 1..N: a takeoff first (then over Home, when the tour is
         to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
-        (a waypoint over Home, then NAV_RETURN_TO_LAUNCH)."""
+        (a waypoint over Home, at ``home_alt_m`` or cruise, then NAV_RETURN_TO_LAUNCH)."""
         head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
-        tour = with_home_passes(legs, Leg("home", (0.0, 0.0)), self.cfg.mission, takeoff=takeoff)
+        tour = with_home_passes(legs, Leg("home", (0.0, 0.0), None, home_alt_m), self.cfg.mission, takeoff=takeoff)
         return [*head, *tour, Leg("return", (0.0, 0.0))]
 
     @staticmethod

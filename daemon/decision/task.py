@@ -311,7 +311,11 @@ class DecisionTask:
                            obstacles=self._circles(points))
         legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
                                {k + 1: tp for k, tp in enumerate(remaining)})
-        plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False)))
+        alt = None
+        if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
+            alt = self.cfg.mission.cruise_alt_m + self.cfg.avoidance.failsafe_raise_m
+            legs = [replace(leg, alt_m=alt) for leg in legs]
+        plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
         self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"])
         if await self.mission.activate(plan):
             await self.mission.resume_auto(1)
@@ -878,8 +882,11 @@ class DecisionTask:
     async def _reupload_with_altitude(self, raise_m: float, source: str) -> None:
         plan = self.plan
         alt = self.cfg.mission.cruise_alt_m + raise_m
-        legs = [replace(leg, alt_m=alt) for leg in plan.legs if leg.role in ("home", "tp", "temp", "detour")]
-        new = RoutePlan(plan.epoch, source, tuple(self.mission.framed(legs, takeoff=False)))
+        framed = self.mission.framed([], takeoff=False)  # what framing adds at the end (the pass over Home)
+        tail = len(framed) - 1
+        legs = [replace(leg, alt_m=alt) for leg in plan.legs[:len(plan.legs) - 1 - tail]
+                if leg.role in ("home", "tp", "temp", "detour")]
+        new = RoutePlan(plan.epoch, source, tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
         if await self.mission.activate(new):
             await self.mission.keep_place(plan, new)
 

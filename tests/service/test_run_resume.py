@@ -33,6 +33,7 @@ from .run_kit import (
 SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
 SPEEDUP = 5.0
 SITL_SPEEDUP = 5.0  # SITL keeps 5x beside three daemon processes' start-ups on 2 cores
+FAILSAFE_SPEEDUP = 10.0  # no obstacle on that flight: nothing to react to in time
 PASS_M = 20.0  # within this of a TP counts as passing it (acceptance radius 15 m)
 LEAVE_M = 60.0  # ... and a second pass needs the aircraft to have gone this far away first
 
@@ -223,7 +224,7 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
     port = new_port()
     runs = []
     try:
-        with sim_autopilot(port, scenario=plain, speedup=SPEEDUP) as sim:
+        with sim_autopilot(port, scenario=plain, speedup=FAILSAFE_SPEEDUP) as sim:
             def waypoint_alts() -> list[float]:
                 return [it.z for it in sim.mission_items()[1:] if it.command == 16 and it.frame == 3]
 
@@ -234,11 +235,14 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
             emulator.stop()
             _wait(lambda: waypoint_alts() and all(abs(z - raised) < 0.1 for z in waypoint_alts()), 30.0,
                   "the raised mission on board", first)
+            state_file = tmp_path / "state" / "flight_state.json"
+            _wait(lambda: '"source":"failsafe"' in state_file.read_text() and '"failsafe":"continue_raised"'
+                  in state_file.read_text(), 5.0, "the failsafe in the persisted state", first)
             first.proc.send_signal(signal.SIGKILL)
             first.wait(10)
             second = start_run(tmp_path, config, link_url(port), None)
             runs.append(second)
-            time.sleep(4.0)  # 20 s simulated with the sensor still quiet
+            time.sleep(2.5)  # 25 s simulated with the sensor still quiet
             alts_quiet, alt_quiet = waypoint_alts(), sim.truth.alt_rel_m
             emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
             emulator.start()
