@@ -26,7 +26,8 @@ class ArgCmp(ctypes.Structure):
                 ("datum_b", ctypes.c_uint64)]
 
 
-def deny_write_execute() -> None:
+def libseccomp() -> ctypes.CDLL:
+    """libseccomp with the prototypes both probes use; exit 3 when it is not installed."""
     name = ctypes.util.find_library("seccomp")
     if name is None:
         sys.exit(3)
@@ -34,6 +35,12 @@ def deny_write_execute() -> None:
     lib.seccomp_init.restype = ctypes.c_void_p
     lib.seccomp_init.argtypes = [ctypes.c_uint32]
     lib.seccomp_syscall_resolve_name.argtypes = [ctypes.c_char_p]
+    lib.seccomp_load.argtypes = [ctypes.c_void_p]
+    return lib
+
+
+def deny_write_execute() -> None:
+    lib = libseccomp()
     lib.seccomp_rule_add_exact_array.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_int, ctypes.c_uint,
                                                  ctypes.POINTER(ArgCmp)]
     lib.seccomp_load.argtypes = [ctypes.c_void_p]

@@ -6,26 +6,20 @@ from __future__ import annotations
 
 import asyncio
 import ctypes
-import ctypes.util
 import errno
 import json
 import os
 import sys
+
+from mdwe_probe import libseccomp  # beside this file: the probes run as scripts
 
 SCMP_ACT_ALLOW = 0x7FFF0000
 PR_SET_NO_NEW_PRIVS = 38
 
 
 def deny(syscalls: list[str]) -> None:
-    name = ctypes.util.find_library("seccomp")
-    if name is None:
-        sys.exit(3)
-    lib = ctypes.CDLL(name)
-    lib.seccomp_init.restype = ctypes.c_void_p
-    lib.seccomp_init.argtypes = [ctypes.c_uint32]
-    lib.seccomp_syscall_resolve_name.argtypes = [ctypes.c_char_p]
+    lib = libseccomp()
     lib.seccomp_rule_add.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_int, ctypes.c_uint]
-    lib.seccomp_load.argtypes = [ctypes.c_void_p]
     ctx = lib.seccomp_init(SCMP_ACT_ALLOW)
     for syscall in syscalls:
         nr = lib.seccomp_syscall_resolve_name(syscall.encode())
