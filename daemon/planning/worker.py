@@ -24,6 +24,7 @@ from pathguard.logs import configure_logging, get_logger
 log = get_logger("planner_worker")
 
 STARTUP_TIMEOUT_S = 30.0  # spawn + numpy import on a slow board
+READER_POLL_S = 0.02  # how soon the pipe's reader thread notices stop()
 WORKER_NICE = 10  # niceness added to the worker: on a busy board the planner waits, the loop does not
 
 
@@ -129,6 +130,7 @@ class PlannerWorker:
         self.nice_error: str | None = None  # why the worker could not lower its priority, if it could not
         self._reader: threading.Thread | None = None
         self._inbox: asyncio.Queue | None = None
+        self._reader_stop: threading.Event | None = None
 
     @property
     def pid(self) -> int | None:
@@ -188,16 +190,20 @@ class PlannerWorker:
         the loop; each message reaches the loop whole, through a queue."""
         loop = asyncio.get_running_loop()
         queue: asyncio.Queue = asyncio.Queue()
-        self._inbox = queue
+        stop = threading.Event()
+        self._inbox, self._reader_stop = queue, stop
 
         def put(item: Any) -> None:
             with contextlib.suppress(RuntimeError):  # the loop has closed: nobody waits any more
                 loop.call_soon_threadsafe(queue.put_nowait, item)
 
         def read() -> None:
-            while True:
+            # poll() with a timeout, not a bare recv(): stop() ends this thread promptly even while the
+            # pipe stays open (a killed worker's end may be held a while by multiprocessing's spawn).
+            while not stop.is_set():
                 try:
-                    put(conn.recv())
+                    if conn.poll(READER_POLL_S):
+                        put(conn.recv())
                 except (EOFError, OSError) as exc:
                     put(_Closed(exc))
                     return
@@ -229,11 +235,13 @@ class PlannerWorker:
     async def stop(self) -> None:
         proc, conn, reader = self._proc, self._conn, self._reader
         self._proc = self._conn = self._reader = None
+        if self._reader_stop is not None:
+            self._reader_stop.set()
         if proc is not None:
             if proc.is_alive():
                 proc.kill()
             await asyncio.to_thread(proc.join, 2.0)
-        if reader is not None:  # the worker's end closed with it: the reader sees EOF and ends
+        if reader is not None:
             await asyncio.to_thread(reader.join, 2.0)
         if conn is not None and (reader is None or not reader.is_alive()):
             conn.close()  # not under a thread still reading it (its fd number could be reused)
