@@ -34,6 +34,7 @@ from pathguard.planning.worker import PlannerWorker
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
+from pathguard.service.flight_state import WAKE_ON as PERSIST_NOW
 from pathguard.service.flight_state import FlightStateStore
 from pathguard.service.narration import Narrator
 
@@ -199,8 +200,12 @@ class Daemon:
             else:
                 self.status("uploading mission")
                 await self.decision.start_mission()
-            persisting = tg.create_task(self.state_store.keep(self.decision.snapshot), name="flight-state") \
-                if self.state_store is not None else None
+            persisting = None
+            if self.state_store is not None:
+                wake = asyncio.Event()
+                self.events.listeners.append(lambda e: wake.set() if e["kind"] in PERSIST_NOW else None)
+                persisting = tg.create_task(self.state_store.keep(self.decision.snapshot, wake=wake),
+                                            name="flight-state")
             self.ready.set()
             self.events.emit("ready", tps=len(tps_xy))
             deciding = tg.create_task(self.decision.run(), name="decision")

@@ -23,6 +23,9 @@ log = get_logger("flight_state")
 
 FILE_NAME = "flight_state.json"
 PERSIST_PERIOD_S = 0.2
+# Events after which the state is written at once, not at the next period.
+WAKE_ON = frozenset({"obstacle", "decision", "upload", "plan_active", "nn_active", "sga_active", "tp_reached",
+                     "failsafe", "failsafe_cleared", "adopted", "home_reached"})
 
 
 class FlightStateStore:
@@ -85,11 +88,18 @@ class FlightStateStore:
             self.path.unlink()
         self._written = None
 
-    async def keep(self, snapshot: Callable[[], dict[str, Any] | None], period_s: float = PERSIST_PERIOD_S) -> None:
-        """Persist ``snapshot()`` whenever it changes, until cancelled (then once more: the last state)."""
+    async def keep(self, snapshot: Callable[[], dict[str, Any] | None], period_s: float = PERSIST_PERIOD_S,
+                   wake: asyncio.Event | None = None) -> None:
+        """Persist ``snapshot()`` whenever it changes, at least every ``period_s`` and at once when
+        ``wake`` is set (an obstacle, a plan made active, a failsafe), until cancelled (then once more)."""
         try:
             while True:
-                await asyncio.sleep(period_s)
+                if wake is None:
+                    await asyncio.sleep(period_s)
+                else:
+                    with contextlib.suppress(TimeoutError):
+                        await asyncio.wait_for(wake.wait(), period_s)
+                    wake.clear()
                 state = snapshot()
                 if state is not None:
                     await asyncio.to_thread(self.save, state)
