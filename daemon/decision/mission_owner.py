@@ -96,6 +96,26 @@ class MissionOwner:
         current = self.vehicle.state.mission_current or 1
         await self.vehicle.set_current_item(self.seq_in(new, old, current))
 
+    def at_altitude(self, plan: RoutePlan, alt_m: float, source: str) -> RoutePlan:
+        """``plan``'s route (from its first leg after any takeoff) with every waypoint at ``alt_m``: the
+        same legs, the pass over Home and the return framed once, at that altitude too."""
+        tail = len(self.framed([], takeoff=False)) - 1  # what framing adds after the route
+        legs = [replace(leg, alt_m=alt_m) for leg in plan.legs[:len(plan.legs) - 1 - tail]
+                if leg.role in ("home", "tp", "temp", "detour")]
+        return RoutePlan(plan.epoch, source, tuple(self.framed(legs, takeoff=False, home_alt_m=alt_m)))
+
+    async def fly_at(self, alt_m: float, source: str) -> bool:
+        """The plan in force again at ``alt_m`` (a LIDAR failsafe raises it, its end lowers it), the
+        item being flown kept current."""
+        old = self.plan
+        if old is None:
+            return False
+        new = self.at_altitude(old, alt_m, source)
+        if not await self.activate(new):
+            return False
+        await self.keep_place(old, new)
+        return True
+
     async def start(self, first_item: int = 1) -> None:
         """Fly the verified mission from the ground: current item, arm, AUTO."""
         self.commanded_mode = PlaneMode.AUTO

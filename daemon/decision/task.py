@@ -28,6 +28,7 @@ import numpy as np
 
 from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, route_blocked
+from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reroute import heading_vector, plan_reroute
@@ -61,8 +62,6 @@ PILOT_MODES = frozenset({PlaneMode.MANUAL, PlaneMode.STABILIZE, PlaneMode.TRAINI
                          PlaneMode.FBWA, PlaneMode.FBWB, PlaneMode.CRUISE, PlaneMode.AUTOTUNE, PlaneMode.CIRCLE,
                          PlaneMode.LOITER, PlaneMode.RTL, PlaneMode.TAKEOFF})
 HORIZONTAL_SECTORS = ("head", "left", "right")
-FAILSAFE_CONFIRM_S = 1.0  # LIDAR unhealthy this long (reading clock) before the failsafe: one late batch is no outage
-FAILSAFE_CONFIRM_WALL_S = 0.3  # ... and this long in wall time
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 REFLEX_WIRE_WAIT_S = 0.005  # the most the NN planning waits for the reflex command to leave
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
@@ -117,6 +116,7 @@ class DecisionTask:
         self.table = DecisionTable(cfg.avoidance.table)
         self.obstacles = ObstacleMap(ttl_s=cfg.avoidance.obstacle_ttl_s)
         self.mission = MissionOwner(cfg, vehicle, events)  # the only one that changes the mission on board
+        self.lidar_failsafe = LidarFailsafe(cfg, self.mission, vehicle, events, reading_clock)
         self.initial_plan: RoutePlan | None = None
         self.replanned: list[RoutePlan] = []
         self.temporary_xy: list[tuple[float, float]] = []
@@ -128,7 +128,6 @@ class DecisionTask:
         self.latency = Latencies()
         self.reroutes = 0
         self.replans = 0
-        self.failsafe: str | None = None
         self._flow: asyncio.Task | None = None
         self._reached_count = 0
         self._last_mode: int | None = None
@@ -137,8 +136,6 @@ class DecisionTask:
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._holds: set[asyncio.Task] = set()  # reflex surface overrides being held
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
-        self.failsafes = 0
-        self._unhealthy_since: tuple[float, float] | None = None  # (reading clock, wall) it went unhealthy
         self._progress: tuple[int, int] | None = None  # (id of the plan in force, mission_current) last seen
         self._link_ok_seen: bool | None = None
         self._recoveries_seen = 0
@@ -157,6 +154,9 @@ class DecisionTask:
                                lambda self, v: setattr(self.mission, "commanded_mode", v))
     _auto_seq = property(lambda self: self.mission.auto_seq, lambda self, v: setattr(self.mission, "auto_seq", v))
     uploading = property(lambda self: self.mission.uploading)
+    failsafe = property(lambda self: self.lidar_failsafe.action,
+                        lambda self, v: setattr(self.lidar_failsafe, "action", v))
+    failsafes = property(lambda self: self.lidar_failsafe.count)
 
     # ------------------------------------------------------------------ geometry helpers
     @property
@@ -313,7 +313,7 @@ class DecisionTask:
                                {k + 1: tp for k, tp in enumerate(remaining)})
         alt = None
         if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
-            alt = self.cfg.mission.cruise_alt_m + self.cfg.avoidance.failsafe_raise_m
+            alt = self.lidar_failsafe.raised_alt_m
             legs = [replace(leg, alt_m=alt) for leg in legs]
         plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
         self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"])
@@ -786,7 +786,8 @@ class DecisionTask:
         now = self.reading_clock()
         for gone in self.obstacles.expire(now):
             self.events.emit("obstacle_forgotten", id=gone.id)
-        await self._check_lidar_health(s)
+        await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
+                                        tps_remain=bool(self.remaining))
         await self._retry_pending(s)
         await self._resume_after_reboot(s)
         m = self.manoeuvre
@@ -843,52 +844,6 @@ class DecisionTask:
             log.warning("reboot_resume_failed", error=str(exc))
             return
         self.events.emit("resume", reason="autopilot rebooted", seq=seq)
-
-    async def _check_lidar_health(self, s: VehicleState) -> None:
-        healthy = self.reader.sweep.healthy
-        now, wall = self.reading_clock(), time.monotonic()
-        self._unhealthy_since = None if healthy else (self._unhealthy_since or (now, wall))
-        # Confirmed in the sensor's clock and, against a simulator running K times faster, also in
-        # wall time: an event-loop hiccup of a few milliseconds is no sensor outage.
-        confirmed = (not (healthy or self.standing_down) and now - self._unhealthy_since[0] >= FAILSAFE_CONFIRM_S
-                     and wall - self._unhealthy_since[1] >= FAILSAFE_CONFIRM_WALL_S)
-        if confirmed and self.failsafe is None and self._flying(s):
-            self.failsafe = self.cfg.avoidance.lidar_failsafe
-            self.failsafes += 1
-            health = self.reader.sweep.health
-            self.events.emit("failsafe", cause="lidar_unhealthy", action=self.failsafe, connected=health.connected,
-                             unhealthy_sectors=list(health.unhealthy_sectors))
-            with contextlib.suppress(Exception):
-                await self.vehicle.statustext(f"pathguard: LIDAR unhealthy, {self.failsafe.replace('_', ' ')}", 4)
-            await self._apply_failsafe(s)
-        elif healthy and self.failsafe is not None and not self.standing_down:
-            action, self.failsafe = self.failsafe, None
-            self.events.emit("failsafe_cleared", cause="lidar_unhealthy", action=action)
-            with contextlib.suppress(Exception):
-                await self.vehicle.statustext("pathguard: LIDAR healthy again, resuming", 6)
-            if action == "continue_raised" and self.plan is not None:
-                await self._reupload_with_altitude(0.0, "failsafe_cleared")
-            elif action in ("loiter", "rtl") and self.plan is not None and self.remaining:
-                await self.mission.resume_auto(s.mission_current or 1)
-
-    async def _apply_failsafe(self, s: VehicleState) -> None:
-        if self.failsafe == "continue_raised":
-            await self._reupload_with_altitude(self.cfg.avoidance.failsafe_raise_m, "failsafe")
-        elif self.failsafe == "loiter":
-            await self.mission.set_mode(PlaneMode.LOITER)
-        elif self.failsafe == "rtl":
-            await self.mission.set_mode(PlaneMode.RTL)
-
-    async def _reupload_with_altitude(self, raise_m: float, source: str) -> None:
-        plan = self.plan
-        alt = self.cfg.mission.cruise_alt_m + raise_m
-        framed = self.mission.framed([], takeoff=False)  # what framing adds at the end (the pass over Home)
-        tail = len(framed) - 1
-        legs = [replace(leg, alt_m=alt) for leg in plan.legs[:len(plan.legs) - 1 - tail]
-                if leg.role in ("home", "tp", "temp", "detour")]
-        new = RoutePlan(plan.epoch, source, tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
-        if await self.mission.activate(new):
-            await self.mission.keep_place(plan, new)
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict[str, Any]:

@@ -124,3 +124,18 @@ def test_in_the_daemon_only_the_mission_owner_changes_the_mission_on_board() -> 
              and not str(p.relative_to(root)).startswith("link/")}
     assert found <= allowed, found - allowed
     assert "decision/mission_owner.py" in found
+
+
+def test_a_raised_plan_keeps_its_legs_once_each_at_the_new_altitude() -> None:
+    """The failsafe's raised copy of a plan flown from the ground: no takeoff item, every waypoint and
+    the pass over Home at the new altitude, the Home pass at the end not doubled, and lowering it
+    again gives back the same legs at cruise."""
+    owner = MissionOwner(Config(), vehicle=None, events=EventLog())
+    plan = tour(owner, 0, takeoff=True)
+    raised = owner.at_altitude(plan, 80.0, "failsafe")
+    kept = [leg for leg in plan.legs if leg.role != "takeoff"]
+    assert [(leg.role, leg.xy, leg.tp) for leg in kept] == [(leg.role, leg.xy, leg.tp) for leg in raised.legs]
+    assert all(leg.alt_m == 80.0 for leg in raised.legs if leg.role != "return")
+    lowered = owner.at_altitude(raised, Config().mission.cruise_alt_m, "failsafe_cleared")
+    assert [(leg.role, leg.xy) for leg in lowered.legs] == [(leg.role, leg.xy) for leg in raised.legs]
+    assert 1 == owner.seq_in(raised, plan, 2)  # the first leg after the takeoff is item 1 of the copy
