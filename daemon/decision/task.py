@@ -103,7 +103,7 @@ class DecisionTask:
     def __init__(self, cfg: Config, vehicle: Any, reader: Any, worker: PlannerWorker, events: EventLog,
                  tps_xy: np.ndarray, labels: list[str], *, reading_clock: Callable[[], float] = time.monotonic,
                  speedup: float = 1.0, autostart: bool = True) -> None:
-        self.cfg = cfg
+        self._cfg = cfg
         self.vehicle = vehicle
         self.reader = reader
         self.worker = worker
@@ -143,6 +143,15 @@ class DecisionTask:
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
         self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
+
+    @property
+    def cfg(self) -> Config:
+        return self._cfg
+
+    @cfg.setter
+    def cfg(self, cfg: Config) -> None:
+        """A reloaded config (SIGHUP) reaches every part: the failsafe's action and raise are live settings."""
+        self._cfg = self.mission.cfg = self.lidar_failsafe.cfg = cfg
 
     # The mission owner's state, under the names the decision layers use.
     plan = property(lambda self: self.mission.plan, lambda self, v: setattr(self.mission, "plan", v))

@@ -139,3 +139,21 @@ def test_a_raised_plan_keeps_its_legs_once_each_at_the_new_altitude() -> None:
     lowered = owner.at_altitude(raised, Config().mission.cruise_alt_m, "failsafe_cleared")
     assert [(leg.role, leg.xy) for leg in lowered.legs] == [(leg.role, leg.xy) for leg in raised.legs]
     assert 1 == owner.seq_in(raised, plan, 2)  # the first leg after the takeoff is item 1 of the copy
+
+
+def test_a_reloaded_config_reaches_every_part_of_the_decision_task() -> None:
+    """SIGHUP replaces DecisionTask.cfg: the failsafe's action and raise (live settings) follow."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from pathguard.decision.task import DecisionTask
+
+    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(),
+                        tps_xy=np.zeros((0, 2)), labels=[])
+    new = Config()
+    new = replace(new, avoidance=replace(new.avoidance, lidar_failsafe="rtl", failsafe_raise_m=45.0))
+    task.cfg = new
+    assert ("rtl", new.mission.cruise_alt_m + 45.0) == (task.lidar_failsafe.cfg.avoidance.lidar_failsafe,
+                                                       task.lidar_failsafe.raised_alt_m)
+    assert task.mission.cfg is new
