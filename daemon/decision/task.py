@@ -31,6 +31,7 @@ from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, rou
 from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
+from pathguard.decision.reflex import Reflex
 from pathguard.decision.reroute import heading_vector, plan_reroute
 from pathguard.decision.resume import (
     STATE_VERSION,
@@ -44,7 +45,6 @@ from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
 from pathguard.link.state import PlaneMode, VehicleState
-from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 from pathguard.logs import get_logger
 from pathguard.planning import plan_route, sga_params_from_config
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
@@ -56,14 +56,12 @@ log = get_logger("decision")
 TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
-REFLEX_S = 1.5  # how long Table 1's surface deflections are held in rc_override actuation
 HOME_REACHED_M = 90.0  # RTL loiters round Home; inside this the tour is closed
 PILOT_MODES = frozenset({PlaneMode.MANUAL, PlaneMode.STABILIZE, PlaneMode.TRAINING, PlaneMode.ACRO,
                          PlaneMode.FBWA, PlaneMode.FBWB, PlaneMode.CRUISE, PlaneMode.AUTOTUNE, PlaneMode.CIRCLE,
                          PlaneMode.LOITER, PlaneMode.RTL, PlaneMode.TAKEOFF})
 HORIZONTAL_SECTORS = ("head", "left", "right")
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
-REFLEX_WIRE_WAIT_S = 0.005  # the most the NN planning waits for the reflex command to leave
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
 
 
@@ -126,6 +124,7 @@ class DecisionTask:
         self.standing_down = False
         self.manoeuvre: Manoeuvre | None = None
         self.latency = Latencies()
+        self.reflex = Reflex(cfg, vehicle, self.mission, self.latency.reflex)
         self.reroutes = 0
         self.replans = 0
         self._flow: asyncio.Task | None = None
@@ -134,7 +133,6 @@ class DecisionTask:
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
-        self._holds: set[asyncio.Task] = set()  # reflex surface overrides being held
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
         self._progress: tuple[int, int] | None = None  # (id of the plan in force, mission_current) last seen
         self._link_ok_seen: bool | None = None
@@ -151,7 +149,7 @@ class DecisionTask:
     @cfg.setter
     def cfg(self, cfg: Config) -> None:
         """A reloaded config (SIGHUP) reaches every part: the failsafe's action and raise are live settings."""
-        self._cfg = self.mission.cfg = self.lidar_failsafe.cfg = cfg
+        self._cfg = self.mission.cfg = self.lidar_failsafe.cfg = self.reflex.cfg = cfg
 
     # The mission owner's state, under the names the decision layers use.
     plan = property(lambda self: self.mission.plan, lambda self, v: setattr(self.mission, "plan", v))
@@ -554,20 +552,6 @@ class DecisionTask:
         """Wall seconds since the reading that caused ``sweep``."""
         return max(0.0, (self.reading_clock() - sweep.reading_t) / max(1e-9, self.speedup))
 
-    async def _reflex_first(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float
-                            ) -> asyncio.Task:
-        """Start the reflex and yield until its command is on the wire (at most REFLEX_WIRE_WAIT_S):
-        nothing else (event writing, NN planning) holds the loop or the GIL before it goes."""
-        t_call = time.monotonic()
-        reflex = asyncio.create_task(self._reflex(row, target_xy, alt_rel_m, t_reading), name="reflex")
-        name = "RC_CHANNELS_OVERRIDE" if self.cfg.avoidance.actuation == "rc_override" else "COMMAND_INT"
-        await asyncio.sleep(0)  # the reflex task sends its command in its first step
-        while not reflex.done() and (self.vehicle.sent_monotonic(name) or 0.0) < t_call \
-                and time.monotonic() - t_call < REFLEX_WIRE_WAIT_S:
-            await asyncio.sleep(0.0002)
-        self._tell()
-        return reflex
-
     async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
         self._answered = self._answered | ids
@@ -596,7 +580,7 @@ class DecisionTask:
         reflex: asyncio.Task | None = None
         worker_job = None
         try:
-            reflex = await self._reflex_first(row, rr.temporary_xy[0], s.alt_rel_m, t_reading)
+            reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell)
             detour = self._detour_legs(rr, remaining) if remaining else []
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
@@ -745,34 +729,6 @@ class DecisionTask:
         legs = self._route_legs(np.array(result.waypoints_xy), np.array(result.point_index), order)
         return detour + legs
 
-    async def _reflex(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float) -> None:
-        """Table 1's manoeuvre; its latency counts to the moment the command's bytes left for the autopilot."""
-        t_call = time.monotonic()
-        override = self.cfg.avoidance.actuation == "rc_override"
-        try:
-            if override:
-                s = row.surfaces
-                started = asyncio.Event()
-                throttle = throttle_after_change(s.throttle_pct, self.vehicle.state.throttle_pct)
-                cmd = SurfaceCommand(s.aileron_deg, s.elevator_deg, s.rudder_deg, throttle)
-                hold = asyncio.get_running_loop().create_task(self._hold_override(cmd, started))
-                self._holds.add(hold)  # outlives this flow: held for REFLEX_S, then released
-                hold.add_done_callback(self._holds.discard)
-                await asyncio.wait_for(started.wait(), REFLEX_S)
-                return
-            lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
-            self.mission.guided()
-            await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m))
-        finally:
-            sent = self.vehicle.sent_monotonic("RC_CHANNELS_OVERRIDE" if override else "COMMAND_INT")
-            if sent is not None and sent >= t_call:
-                self.latency.reflex.append(sent - t_reading)
-
-    async def _hold_override(self, cmd: SurfaceCommand, started: asyncio.Event) -> None:
-        async with self.vehicle.surface_override(cmd, REFLEX_S):
-            started.set()
-            await asyncio.sleep(REFLEX_S)
-
     async def _climb(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,
                      t_reading: float) -> None:
         gain = self.cfg.avoidance.sharp_climb_m if row.decision == "sharp_climb" else self.cfg.avoidance.climb_m
@@ -781,7 +737,7 @@ class DecisionTask:
         target = np.array(leg.xy) if leg is not None and leg.role != "return" else np.zeros(2)
         self.manoeuvre = Manoeuvre("climb", epoch, set(ids), self.reading_clock(), resume_seq=seq)
         self.reroutes += 1
-        reflex = await self._reflex_first(row, target, s.alt_rel_m + gain, t_reading)
+        reflex = await self.reflex.start(row, target, s.alt_rel_m + gain, t_reading, self._tell)
         try:
             await reflex
         finally:
@@ -879,7 +835,4 @@ class DecisionTask:
         if self._flow is not None:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._flow
-        for hold in list(self._holds):  # each releases its override on the way out
-            hold.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await hold
+        await self.reflex.release()
