@@ -257,7 +257,8 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
     events = read_events(record_folders(tmp_path)[-1])
     kinds = [e["kind"] for e in events]
     adopted = next(e for e in events if e["kind"] == "adopted")
-    assert ("state_plan", "continue_raised") == (adopted["how"], adopted["failsafe"])
+    # The raised plan on board, verified (state_plan) or killed while its read-back ran (state_uploading).
+    assert adopted["how"] in ("state_plan", "state_uploading") and "continue_raised" == adopted["failsafe"], adopted
     assert all(abs(z - raised) < 0.1 for z in alts_quiet) and alt_quiet > raised - 10.0, (alts_quiet, alt_quiet)
     assert "failsafe_cleared" in kinds and "home_reached" in kinds
     assert "upload" not in kinds[:kinds.index("failsafe_cleared")]  # nothing lowered it while the sensor was out
