@@ -294,6 +294,11 @@ class DecisionTask:
                                                    else "route blocked" if blocked else "unknown mission"))
         elif s.custom_mode == PlaneMode.LOITER and self.remaining and self.failsafe is None:
             await self.mission.resume_auto(self._auto_seq or s.mission_current or 1)
+        elif s.custom_mode == PlaneMode.AUTO:
+            # The item flown now, as the adopted mission stores it: an upload the previous process
+            # finished but did not follow with its MISSION_SET_CURRENT leaves the autopilot on the
+            # leg it began under the old mission (at the old altitude, say).
+            await self.mission.keep_place(plan, plan)
 
     async def _download_on_board(self) -> list[Any]:
         """The mission on board. An upload cut off by the restart keeps ArduPlane receiving, and
