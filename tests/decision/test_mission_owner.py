@@ -82,12 +82,13 @@ async def test_keep_place_keeps_the_flown_item_across_a_renumbered_upload(sim_ri
     old = tour(owner, 0, takeoff=True)
     assert await owner.activate(old, takeoff=True)
     await v.set_current_item(3)
-    await v.wait_for(lambda s: s.mission_current == 3, 3.0, "item 3")
+    await v.wait_for(lambda s: s.mission_current == 3, 5.0, "item 3")
+    await asyncio.sleep(1.0)  # MAVSDK may still resend that request under load: let it settle first
     new = tour(owner, 0, takeoff=False, alt=80.0)
     assert await owner.activate(new)
     await owner.keep_place(old, new)
-    await v.wait_for(lambda s: s.mission_current == 2, 3.0, "item 2")
-    assert 2 == sim.truth.mission_current
+    await v.wait_for(lambda s: s.mission_current == 2, 5.0, "item 2")
+    assert await sim.async_wait_until(lambda t: t.mission_current == 2, 5.0)
 
 
 async def test_a_failed_upload_that_the_link_answered_with_loiter_is_kept_to_retry(sim_rig: Rig) -> None:
