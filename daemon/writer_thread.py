@@ -25,29 +25,31 @@ class WriterThread:
     """One sink (anything with ``write`` and ``flush``), written by its own daemon thread."""
 
     def __init__(self, sink: Any, *, name: str = "writer", max_pending: int = MAX_PENDING,
-                 on_error: Callable[[BaseException], None] | None = None) -> None:
+                 on_error: Callable[[BaseException], None] | None = None,
+                 render: Callable[[Any], str] = str) -> None:
         self.sink = sink
+        self._render = render  # runs in the writer thread: the caller queues the object as it is
         self.name = name
         self.errors = 0
         self.dropped = 0
         self.last_error: str | None = None
         self._on_error = on_error
-        self._pending: deque[str | threading.Event] = deque()
+        self._pending: deque[Any] = deque()
         self._max = max_pending
         self._cond = threading.Condition()
         self._closed = False
         self._thread: threading.Thread | None = None
         _live.add(self)
 
-    def write(self, text: str) -> None:
-        """Queue ``text``; returns at once."""
+    def write(self, item: Any) -> None:
+        """Queue ``item`` (text, or what ``render`` turns into text); returns at once."""
         with self._cond:
             if self._closed:
                 return
             if len(self._pending) >= self._max:
                 self._pending.popleft()
                 self.dropped += 1
-            self._pending.append(text)
+            self._pending.append(item)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._run, name=f"pathguard-{self.name}", daemon=True)
                 self._thread.start()
@@ -81,18 +83,18 @@ class WriterThread:
                     return
                 batch = list(self._pending)
                 self._pending.clear()
-            lines = [b for b in batch if isinstance(b, str)]
+            lines = [b for b in batch if not isinstance(b, threading.Event)]
             if lines:
-                self._write("".join(lines))
+                self._write(lines)
             for marker in batch:
                 if isinstance(marker, threading.Event):
                     marker.set()
 
-    def _write(self, text: str) -> None:
+    def _write(self, items: list[Any]) -> None:
         try:
-            self.sink.write(text)
+            self.sink.write("".join(map(self._render, items)))
             self.sink.flush()
-        except (OSError, ValueError) as exc:  # ENOSPC, EIO, a closed file
+        except (OSError, ValueError, TypeError) as exc:  # ENOSPC, EIO, a closed file, an unrenderable item
             self.errors += 1
             self.last_error = f"{type(exc).__name__}: {exc}"
             if self._on_error is not None:

@@ -88,7 +88,7 @@ class MissionOwner:
 
     def link_loitered(self) -> bool:
         """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""
-        return getattr(self.vehicle, "commanded_mode", None) == PlaneMode.LOITER != self.commanded_mode
+        return self.vehicle.commanded_mode == PlaneMode.LOITER != self.commanded_mode
 
     async def keep_place(self, old: RoutePlan, new: RoutePlan) -> None:
         """After ``new`` replaced ``old`` on board: the item flown now, read after the upload (the

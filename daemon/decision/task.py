@@ -44,7 +44,7 @@ from pathguard.decision.resume import (
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
-from pathguard.link.state import PlaneMode, VehicleState
+from pathguard.link.state import PlaneMode, VehicleState, mode_name
 from pathguard.logs import get_logger
 from pathguard.planning import plan_route, sga_params_from_config
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
@@ -141,6 +141,7 @@ class DecisionTask:
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
         self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
+        self._fingerprint = mission_fingerprint(self.tps_xy, self.labels)  # names this mission in the state
 
     @property
     def cfg(self) -> Config:
@@ -154,13 +155,6 @@ class DecisionTask:
     # The mission owner's state, under the names the decision layers use.
     plan = property(lambda self: self.mission.plan, lambda self, v: setattr(self.mission, "plan", v))
     epoch = property(lambda self: self.mission.epoch, lambda self, v: setattr(self.mission, "epoch", v))
-    _pending = property(lambda self: self.mission.pending, lambda self, v: setattr(self.mission, "pending", v))
-    _pending_try_t = property(lambda self: self.mission.pending_try_t,
-                              lambda self, v: setattr(self.mission, "pending_try_t", v))
-    _commanded_mode = property(lambda self: self.mission.commanded_mode,
-                               lambda self, v: setattr(self.mission, "commanded_mode", v))
-    _auto_seq = property(lambda self: self.mission.auto_seq, lambda self, v: setattr(self.mission, "auto_seq", v))
-    uploading = property(lambda self: self.mission.uploading)
     failsafe = property(lambda self: self.lidar_failsafe.action,
                         lambda self, v: setattr(self.lidar_failsafe, "action", v))
     failsafes = property(lambda self: self.lidar_failsafe.count)
@@ -228,16 +222,14 @@ class DecisionTask:
     # ------------------------------------------------------------------ a restart in flight
     def snapshot(self) -> dict[str, Any]:
         """What a restart needs to carry on (persisted by the daemon, see service/flight_state.py)."""
-        return {"version": STATE_VERSION, "mission": self.fingerprint, "epoch": self.epoch,
+        return {"version": STATE_VERSION, "mission": self._fingerprint, "epoch": self.epoch,
                 "visited": list(self.visited), "completed": self.completed.is_set(),
                 "failsafe": self.failsafe, "plan": plan_to_state(self.plan),
-                "uploading": plan_to_state(self.uploading if self.uploading is not self.plan else None),
+                "uploading": plan_to_state(self.mission.uploading if self.mission.uploading is not self.plan
+                                           else None),
                 "obstacles": [o.as_dict() for o in self.obstacles.obstacles],
                 "reroutes": self.reroutes, "replans": self.replans}
 
-    @property
-    def fingerprint(self) -> str:
-        return mission_fingerprint(self.tps_xy, self.labels)
 
     async def adopt(self, state: dict[str, Any] | None) -> None:
         """Take over the flight in progress without uploading, arming or taking off: the mission on
@@ -245,7 +237,7 @@ class DecisionTask:
         are restored, and the flight carries on from MISSION_CURRENT. A mission that is neither ours
         nor readable as a route (a restart mid-upload leaves it half-written), or a GUIDED detour in
         progress, gets a fresh route from where the aircraft is, round every known obstacle."""
-        usable = bool(state) and state.get("version") == STATE_VERSION and state.get("mission") == self.fingerprint \
+        usable = bool(state) and state.get("version") == STATE_VERSION and state.get("mission") == self._fingerprint \
             and not state.get("completed")
         state = state if usable else {}
         items = await self._download_on_board()
@@ -273,27 +265,25 @@ class DecisionTask:
                 if tp not in self.visited:
                     self.visited.append(tp)
         self._last_mode = s.custom_mode
-        self._commanded_mode = s.custom_mode
+        self.mission.commanded_mode = s.custom_mode
         if s.custom_mode == PlaneMode.AUTO and s.mission_current:
-            self._auto_seq = s.mission_current
+            self.mission.auto_seq = s.mission_current
         blocked = plan is not None and route_blocked(
             np.vstack([self._position(s), plan.route_xy(s.mission_current or 1)]),
             [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles])
         pilot = s.custom_mode in PILOT_MODES and s.custom_mode not in (PlaneMode.RTL, PlaneMode.LOITER)
-        self.events.emit("adopted", how=how if plan is not None else "unknown_mission", items=len(items),
-                         mission_current=s.mission_current, mode=PlaneMode(s.custom_mode).name
-                         if s.custom_mode in PlaneMode._value2member_map_ else s.custom_mode,
-                         visited=[self.labels[i] for i in self.visited], obstacles=len(restored),
-                         failsafe=self.failsafe)
         self.adopted = how if plan is not None else "unknown_mission"
+        self.events.emit("adopted", how=self.adopted, items=len(items), mission_current=s.mission_current,
+                         mode=mode_name(s.custom_mode), visited=[self.labels[i] for i in self.visited],
+                         obstacles=len(restored), failsafe=self.failsafe)
         if pilot:
             self.standing_down = True  # a pilot flies: pathguard waits for AUTO, as after any takeover
-            self.events.emit("stand_down", mode=PlaneMode(s.custom_mode).name)
+            self.events.emit("stand_down", mode=mode_name(s.custom_mode))
         elif plan is None or blocked or s.custom_mode == PlaneMode.GUIDED:
             await self._resume_route("adopted " + ("GUIDED detour" if s.custom_mode == PlaneMode.GUIDED
                                                    else "route blocked" if blocked else "unknown mission"))
         elif s.custom_mode == PlaneMode.LOITER and self.remaining and self.failsafe is None:
-            await self.mission.resume_auto(self._auto_seq or s.mission_current or 1)
+            await self.mission.resume_auto(self.mission.auto_seq or s.mission_current or 1)
         elif s.custom_mode == PlaneMode.AUTO:
             # The item flown now, as the adopted mission stores it: an upload the previous process
             # finished but did not follow with its MISSION_SET_CURRENT leaves the autopilot on the
@@ -333,7 +323,7 @@ class DecisionTask:
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
         else:
-            self._pending, self._pending_try_t = (plan, 1), time.monotonic()
+            self.mission.pending, self.mission.pending_try_t = (plan, 1), time.monotonic()
 
     # ------------------------------------------------------------------ the loops
     async def run(self) -> None:
@@ -388,7 +378,7 @@ class DecisionTask:
 
     def on_state(self, s: VehicleState) -> None:
         if s.custom_mode == PlaneMode.AUTO and s.mission_current:
-            self._auto_seq = s.mission_current
+            self.mission.auto_seq = s.mission_current
         count = s.items_reached
         if count != self._reached_count and s.last_item_reached is not None and self.plan is not None:
             self._reached_count = count
@@ -424,7 +414,7 @@ class DecisionTask:
         reboots = getattr(self.vehicle, "reboots", 0)
         if reboots != self._reboots_seen:
             self._reboots_seen = reboots
-            self._reboot_resume = self._auto_seq if self.plan is not None and self.remaining else None
+            self._reboot_resume = self.mission.auto_seq if self.plan is not None and self.remaining else None
             self._cancel_flow()
             self.manoeuvre = None
             self.standing_down = False  # a mode the reboot chose is no pilot's
@@ -447,8 +437,8 @@ class DecisionTask:
         # NAV_RETURN_TO_LAUNCH switches ArduPlane to RTL: at our mission's last legs the RTL is the mission's.
         plan = self.plan
         self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
-            plan is not None and self._auto_seq is not None and self._auto_seq >= len(plan.legs) - 1))
-        ours = after in (self._commanded_mode, getattr(self.vehicle, "commanded_mode", None))
+            plan is not None and self.mission.auto_seq is not None and self.mission.auto_seq >= len(plan.legs) - 1))
+        ours = after in (self.mission.commanded_mode, self.vehicle.commanded_mode)
         if (after in PILOT_MODES and not ours and not self._mission_rtl
                 and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
             self.standing_down = True
@@ -530,7 +520,7 @@ class DecisionTask:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
         (not their safety margin: close in, the aircraft may already be inside that)?"""
         # A reroute still being uploaded is what the aircraft flies (its reflex already steers there).
-        pending = self._pending[0] if self._pending is not None else None
+        pending = self.mission.pending[0] if self.mission.pending is not None else None
         plan = pending if pending is not None and pending.epoch == self.epoch else self.plan
         if plan is None:
             return True
@@ -550,7 +540,7 @@ class DecisionTask:
     def _cancel_flow(self) -> None:
         if self._flow is not None and not self._flow.done():
             self._flow.cancel()
-        self._pending = None
+        self.mission.pending = None
         self.worker.supersede(self.epoch)
 
     def _reading_age_s(self, sweep: Any) -> float:
@@ -592,7 +582,7 @@ class DecisionTask:
             nn_plan = self._nn_plan(epoch, rr, remaining, detour) if remaining else RoutePlan(epoch, "nn", tuple(
                 self.mission.framed([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
-            self._pending, self._pending_try_t = (nn_plan, 1), time.monotonic()
+            self.mission.pending, self.mission.pending_try_t = (nn_plan, 1), time.monotonic()
             try:
                 await reflex
             except (LinkError, TimeoutError) as exc:  # the NN route below still takes the aircraft round
@@ -613,13 +603,13 @@ class DecisionTask:
                 return
             if nn_active:
                 await self.mission.resume_auto(1)
-                self._pending = (nn_plan, None) if head is not nn_plan else None
+                self.mission.pending = (nn_plan, None) if head is not nn_plan else None
                 self.latency.nn.append(time.monotonic() - t_reading)
                 self.events.emit("nn_active", epoch=epoch, ms=round((time.monotonic() - t_reading) * 1000, 1),
                                  items=len(head.legs) + 1)
             else:
                 # The reflex keeps the aircraft on its GUIDED detour; AUTO waits for a verified mission.
-                self._pending_try_t = time.monotonic()
+                self.mission.pending_try_t = time.monotonic()
             # Strategic: the SGA route replaces the NN detour if nothing changed meanwhile. A worker slower
             # than its deadline does not keep the short head mission flying: the whole NN route goes first.
             sga = None
@@ -641,7 +631,7 @@ class DecisionTask:
                 if await self.mission.activate(sga_plan) and epoch != self.epoch:
                     self.events.emit("plan_discarded", source="sga", epoch=epoch, current=self.epoch)
                 elif self.plan is sga_plan:
-                    self._pending = None  # the whole NN route is not wanted any more
+                    self.mission.pending = None  # the whole NN route is not wanted any more
                     if nn_active:  # same first items as the NN route: the item flown now stays current
                         await self.mission.keep_place(sga_plan, sga_plan)
                     else:
@@ -667,7 +657,7 @@ class DecisionTask:
         """Replace the short head mission by the whole route it begins (same first items), keeping the
         item being flown current."""
         if await self.mission.activate(plan) and self.plan is plan:
-            self._pending = None
+            self.mission.pending = None
             await self.mission.keep_place(plan, plan)
 
     def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
@@ -780,21 +770,21 @@ class DecisionTask:
 
     async def _retry_pending(self, s: VehicleState) -> None:
         """A reroute whose upload failed: try again while the situation is the same."""
-        pending = self._pending
+        pending = self.mission.pending
         if (pending is None or self.standing_down or not s.link_ok or (self._flow is not None and not self._flow.done())
-                or time.monotonic() - self._pending_try_t < UPLOAD_RETRY_S):
+                or time.monotonic() - self.mission.pending_try_t < UPLOAD_RETRY_S):
             return
         plan, seq = pending
-        self._pending_try_t = time.monotonic()
+        self.mission.pending_try_t = time.monotonic()
         if plan.epoch != self.epoch:
-            self._pending = None
+            self.mission.pending = None
             return
         self.events.emit("upload_retry", source=plan.source, epoch=plan.epoch)
         if seq is None:  # the head of this route flies already: the whole route, keeping the current item
             await self._extend(plan)
             return
-        if await self.mission.activate(plan) and self._pending is pending:
-            self._pending = None
+        if await self.mission.activate(plan) and self.mission.pending is pending:
+            self.mission.pending = None
             await self.mission.resume_auto(seq)
             self.events.emit("nn_active" if plan.source == "nn" else "plan_active", source=plan.source,
                              epoch=plan.epoch, retried=True)

@@ -29,7 +29,9 @@ class EventLog:
                  keep: int = 100_000) -> None:
         # Held open for the daemon's lifetime; close() releases it.
         self._file: TextIO | None = Path(path).open("a", encoding="utf-8") if path else None  # noqa: SIM115
-        self._writer = WriterThread(self._file, name="events", on_error=self._write_failed) if self._file else None
+        # Serialised in the writer thread too: emit() only queues the event.
+        self._writer = WriterThread(self._file, name="events", on_error=self._write_failed,
+                                    render=lambda e: json.dumps(e, default=_jsonable) + "\n") if self._file else None
         self._told_error = False
         self._t0 = time.monotonic()
         self._clock = clock
@@ -50,7 +52,7 @@ class EventLog:
         if len(self.events) < self._keep:
             self.events.append(event)
         if self._writer is not None:
-            self._writer.write(json.dumps(event, default=_jsonable) + "\n")
+            self._writer.write(event)
         log.info(kind, **{k: v for k, v in fields.items() if not isinstance(v, list | dict)})
         for listener in list(self.listeners):
             try:
