@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import logging
 import sys
-from typing import Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 import structlog
 
@@ -67,6 +68,23 @@ def flush_logs(timeout_s: float = 2.0) -> None:
 _queued = False
 
 
+class PilotRenderer:
+    """Info events as the pilot's short line (``pilot(event)``; None drops the event), warnings and
+    errors in full."""
+
+    def __init__(self, pilot: Callable[[dict[str, Any]], str | None], full: structlog.typing.Processor) -> None:
+        self.pilot = pilot
+        self.full = full
+
+    def __call__(self, logger: Any, name: str, event: dict[str, Any]) -> str:
+        if event.get("level") in ("debug", "info"):
+            line = self.pilot(event)
+            if line is None:
+                raise structlog.DropEvent
+            return f"{str(event.get('timestamp', ''))[11:19]}  {line}"
+        return self.full(logger, name, event)
+
+
 def configure_logging(level: str = "info", fmt: LogFormat = "auto", stream=None, *, queued: bool | None = None) -> None:
     """Configure structlog for the process; safe to call again (the last call wins; ``queued``
     None keeps what the last call chose)."""
@@ -79,6 +97,9 @@ def configure_logging(level: str = "info", fmt: LogFormat = "auto", stream=None,
     renderer: structlog.typing.Processor = (
         structlog.dev.ConsoleRenderer(colors=False) if use_console else structlog.processors.JSONRenderer()
     )
+    pilot = getattr(stream, "pilot_line", None)  # a live view's sink: at info, only what a pilot reads
+    if use_console and pilot is not None and level != "debug":
+        renderer = PilotRenderer(pilot, renderer)
     structlog.configure(
         processors=[
             structlog.contextvars.merge_contextvars,

@@ -7,6 +7,7 @@ COMMANDS: dict[str, str] = {
     "run": "run",
     "sim": "sim",
     "sim-vehicle": "sim_vehicle",
+    "review": "review",
     "plan": "plan",
     "upload": "upload",
     "lidar": "lidar",

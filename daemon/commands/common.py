@@ -42,6 +42,20 @@ def out_dir(args: argparse.Namespace) -> Path:
     return out
 
 
+def attach_live_view(args: argparse.Namespace, stream: Any) -> Any:
+    """On a terminal, a live view on ``stream``: the command's logs go above its status line
+    (``args._live_view``; the command sets its ``status``). Off a terminal nothing changes."""
+    from pathguard.console.live_view import LiveView
+
+    if not LiveView.wanted(stream):
+        return None
+    view = LiveView(stream, lambda: "starting...")
+    args._live_view = view
+    args._log_stream = view.log_sink
+    configure_logging(getattr(args, "log_level", None) or "info", stream=view.log_sink)
+    return view
+
+
 def print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=2, sort_keys=False, default=str)
     sys.stdout.write("\n")

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
+import sys
 
 from pathguard.commands import common
 from pathguard.errors import InputError
@@ -39,6 +41,24 @@ def _table(args: argparse.Namespace) -> int:
     return 0
 
 
+async def _run(runner, view) -> int:
+    """The service run, with a live view when started on a terminal by hand."""
+    if view is None:
+        return await runner.run()
+    from pathguard.console.live_view import status_line
+
+    view.status = lambda: status_line(runner.daemon, runner.events.now() if runner.events else None,
+                                      runner.last_status)
+    runner.event_listeners.append(view.poke)
+    live = asyncio.create_task(view.run(), name="live-view")
+    try:
+        return await runner.run()
+    finally:
+        live.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await live
+
+
 def main(args: argparse.Namespace) -> int:
     if args.print_table:
         return _table(args)
@@ -48,6 +68,7 @@ def main(args: argparse.Namespace) -> int:
     # Taken out of the environment first: the planner worker and MAVSDK must not inherit them.
     notifier = Notifier.from_env(unset=True)
     stall = os.environ.pop(STALL_ENV, "")
+    view = common.attach_live_view(args, sys.stdout) if not args.json else None
     try:
         cfg = common.config_from(args)
         targets = mission_targets(cfg)
@@ -58,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
                     stall_s=float(stall) if stall else None,
                     log_stream=getattr(args, "_log_stream", None))
     try:
-        code = asyncio.run(runner.run())
+        code = asyncio.run(_run(runner, view))
         if args.json:
             common.print_json(runner.summary())
     finally:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import sys
 from datetime import datetime
 from pathlib import Path
@@ -12,14 +13,15 @@ from pathguard.commands import common
 from pathguard.configuration import REPO_CONFIG_DIR
 
 HELP = ("fly a scenario end to end against the built-in simulator or an external autopilot such as ArduPlane SITL "
-        "(route.png, events.jsonl, summary.json)")
+        "(route.png, timeline.png, events.jsonl, flight.tlog, summary.json)")
 DEFAULT_SCENARIO = REPO_CONFIG_DIR / "scenarios" / "figure6.toml"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="FILE", default=str(DEFAULT_SCENARIO),
                    help="scenario file or shipped name (default: figure6)")
-    common.add_out(p, "route.png, events.jsonl and summary.json")
+    common.add_out(p, "the flight record: route.png, timeline.png, events.jsonl, timeline.jsonl, flight.tlog, "
+                      "summary.json")
     p.add_argument("--autopilot", metavar="URL", default=None,
                    help="fly against this external autopilot instead of the built-in one, e.g. "
                         "udpin://127.0.0.1:14550 (ArduPlane SITL with --serial0 udpclient:127.0.0.1:14550) or "
@@ -60,34 +62,22 @@ async def _fly_against(args: argparse.Namespace, out: Path, autopilot: str | Non
     cfg = common.config_from(args)
     async with SimFlight(args.scenario, out_dir=out, speedup=args.speedup, config=cfg, seed=args.seed,
                          autopilot_url=autopilot, scenario_aircraft=not args.autopilot_aircraft) as flight:
-        progress = asyncio.create_task(_progress(flight)) if not args.json else None
+        view = getattr(args, "_live_view", None)
+        live = None
+        if view is not None:
+            from pathguard.console.live_view import status_line
+
+            view.status = lambda: status_line(flight.daemon, flight.now_s(), flight.status_text)
+            flight.events.listeners.append(view.poke)
+            live = asyncio.create_task(view.run(), name="live-view")
         try:
             await flight.finished(args.timeout)
         finally:
-            if progress is not None:
-                progress.cancel()
-                sys.stderr.write("\n")
+            if live is not None:
+                live.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await live
     return flight.write_report(out)
-
-
-async def _progress(flight) -> None:
-    """One live line on stderr: time, TPs, reroutes, mode."""
-    while True:
-        await asyncio.sleep(0.5)
-        d = flight.daemon.decision if flight.daemon else None
-        if flight.sim is not None:
-            t = flight.sim.truth
-            now, alt, mode = t.sim_time_s, t.alt_rel_m, t.mode
-        else:
-            s = flight.daemon.vehicle.state if flight.daemon and flight.daemon.vehicle else None
-            now, alt, mode = flight.now_s(), (s.alt_rel_m if s else float("nan")), (s.mode if s else "?")
-        if d is None:
-            line = f"sim {now:6.1f} s  {flight.status_text or 'starting'}..."
-        else:
-            line = (f"sim {now:6.1f} s  TPs {len(d.visited)}/{len(d.tps_xy)}  reroutes {d.reroutes}  "
-                    f"replans {d.replans}  alt {alt:5.1f} m  mode {mode}")
-        sys.stderr.write("\r" + line.ljust(90))
-        sys.stderr.flush()
 
 
 def main(args: argparse.Namespace) -> int:
@@ -113,6 +103,8 @@ def main(args: argparse.Namespace) -> int:
 
         raise InputError("--speedup", "", f"found {args.speedup!r}, expected a value > 0")
     out = Path(args.out) if args.out else Path("out") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    if not args.json:
+        common.attach_live_view(args, sys.stderr)
     summary = asyncio.run(_fly(args, out))
     if args.json:
         common.print_json(summary)
@@ -124,5 +116,5 @@ def main(args: argparse.Namespace) -> int:
                    f"{summary['collisions']}, min clearance {summary['min_clearance_m']} m")
         common.say(f"  flight {summary['flight_time_s']} s simulated, {summary['distance_m']} m; "
                    f"wall {summary['wall_time_s']} s")
-        common.say(f"  wrote {out}/route.png, events.jsonl, summary.json")
+        common.say(f"  wrote {out}/route.png, timeline.png, events.jsonl, timeline.jsonl, flight.tlog, summary.json")
     return 0 if summary["completed"] else 1

@@ -427,7 +427,8 @@ class DecisionTask:
     def _on_mode(self, before: int | None, after: int | None) -> None:
         if after is None:
             return
-        self.events.emit("mode", mode=PlaneMode(after).name if after in PlaneMode._value2member_map_ else after)
+        ours = after in (self.mission.commanded_mode, self.vehicle.commanded_mode)
+        self.events.emit("mode", mode=mode_name(after), by="pathguard" if ours else "other")
         if self._reboot_resume is not None and after != PlaneMode.AUTO:
             return  # the autopilot came back in its boot mode: no pilot took over
         if after == PlaneMode.AUTO and self.standing_down:
@@ -438,7 +439,6 @@ class DecisionTask:
         plan = self.plan
         self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
             plan is not None and self.mission.auto_seq is not None and self.mission.auto_seq >= len(plan.legs) - 1))
-        ours = after in (self.mission.commanded_mode, self.vehicle.commanded_mode)
         if (after in PILOT_MODES and not ours and not self._mission_rtl
                 and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
             self.standing_down = True
@@ -809,7 +809,8 @@ class DecisionTask:
     def summary(self) -> dict[str, Any]:
         return {"tps_planned": len(self.tps_xy), "tps_visited": [self.labels[i] for i in self.visited],
                 "home_reached": self.home_reached, "reroutes": self.reroutes, "replans": self.replans,
-                "latency_ms": self.latency.summary(), "failsafes": self.failsafes,
+                "safety_radius_m": self.cfg.avoidance.safety_radius_m, "latency_ms": self.latency.summary(),
+                "failsafes": self.failsafes,
                 **self.mission.summary(),
                 "worker_restarts": getattr(self.worker, "restarts", 0), "lidar": self._lidar_summary(),
                 "link": self._link_summary(),

@@ -66,6 +66,10 @@ class EventLog:
                 self._waiters.remove(waiter)
         return event
 
+    def now(self) -> float:
+        """The time events are read by: the clock given (``sim_t_s``), else ``t_s``."""
+        return self._clock() if self._clock is not None else time.monotonic() - self._t0
+
     def of_kind(self, kind: str) -> list[dict[str, Any]]:
         return [e for e in self.events if e["kind"] == kind]
 

@@ -99,7 +99,7 @@ class Daemon:
                  url: str | None = None, reading_clock: Callable[[], float] = time.monotonic,
                  speedup: float = 1.0, autostart: bool = True, status: Callable[[str], None] | None = None,
                  prepare: Callable[[Vehicle], Awaitable[None]] | None = None,
-                 state_path: str | Path | None = None) -> None:
+                 state_path: str | Path | None = None, timeline: Any = None) -> None:
         self.cfg = cfg
         self.targets = targets
         self.driver = driver
@@ -112,6 +112,7 @@ class Daemon:
         self.prepare = prepare  # runs once the autopilot is ready, before the mission (e.g. a scenario's aircraft)
         # Where the flight's state is kept for a restart in flight (None: not kept, as in `pathguard sim`).
         self.state_store = FlightStateStore(state_path) if state_path is not None else None
+        self.timeline = timeline  # a TimelineRecorder sampling the flight for its review (None: not kept)
         self.vehicle: Vehicle | None = None
         self.worker: PlannerWorker | None = None
         self.reader: SweepReader | None = None
@@ -167,7 +168,8 @@ class Daemon:
                         aircraft.airspeed_cruise_m_s), 1), max_range_m=cfg.lidar.max_range_m)
                 self.speed = SpeedGovernor(vehicle, cfg, self.events)
                 plan = self.speed.plan
-                (log.info if plan.protected else log.warning)("speed_plan", text=plan.describe())
+                if not plan.protected:  # the event below logs it at info too
+                    log.warning("speed_plan", text=plan.describe())
                 self.events.emit("speed_plan", text=plan.describe(), allowed_m_s=round(plan.allowed_m_s, 1),
                                  target_m_s=plan.target_m_s, protected=plan.protected)
                 await self._fly(vehicle, worker, stop)
@@ -189,6 +191,7 @@ class Daemon:
             narrating = tg.create_task(narrator.run(), name="narrator")
             sensing = tg.create_task(self.reader.run(self.driver), name="sweep-reader")
             forward = tg.create_task(self._forward_distances(vehicle), name="distance-sensor")
+            recording = tg.create_task(self.timeline.run(self), name="timeline") if self.timeline else None
             # Everything start-up made lives as long as the daemon: out of the collector's sight, a
             # full collection (30-50 ms over MAVSDK, numpy and the planner) never stalls a long flight.
             gc.collect()
@@ -214,7 +217,8 @@ class Daemon:
             done = asyncio.create_task(self.decision.completed.wait())
             stopping = asyncio.create_task(stop.wait())
             await asyncio.wait({done, stopping, deciding}, return_when=asyncio.FIRST_COMPLETED)
-            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating, persisting):
+            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating, persisting,
+                         recording):
                 if task is not None:
                     task.cancel()
         await self.speed.restore()

@@ -2,7 +2,8 @@
 
 ``<state_dir>/records/<YYYYmmdd-HHMMSS>/`` holds ``flight.tlog`` (the MAVLink traffic in
 pymavlink's telemetry-log format, opened by Mission Planner, MAVExplorer and UAV Log Viewer),
-``events.jsonl`` (the event log) and ``summary.json``. Only folders with that name pattern are
+``events.jsonl`` (the event log), ``timeline.jsonl`` (the flight sampled for its review),
+``summary.json``, and the review's ``route.png`` and ``timeline.png``. Only folders with that name pattern are
 ever deleted, oldest (by name) first.
 """
 
@@ -21,12 +22,14 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from pathguard.logs import get_logger
 
 log = get_logger("flight_record")
 
 RECORDS = "records"
-TLOG, EVENTS, SUMMARY = "flight.tlog", "events.jsonl", "summary.json"
+TLOG, EVENTS, SUMMARY, TIMELINE = "flight.tlog", "events.jsonl", "summary.json", "timeline.jsonl"
 _NAME = re.compile(r"^\d{8}-\d{6}(-\d+)?$")
 _MB = 1024 * 1024
 
@@ -124,6 +127,10 @@ class FlightRecord:
         return self.folder / EVENTS
 
     @property
+    def timeline_path(self) -> Path:
+        return self.folder / TIMELINE
+
+    @property
     def summary_path(self) -> Path:
         return self.folder / SUMMARY
 
@@ -211,3 +218,31 @@ class TlogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class TlogTap:
+    """Cuts the link's byte chunks into MAVLink packets for a ``TlogWriter``: the tlog format
+    stamps every packet, and a chunk may hold several (or part of one, on a UART)."""
+
+    def __init__(self, writer: TlogWriter) -> None:
+        self.writer = writer
+        self._parsers = {True: self._parser(), False: self._parser()}
+        self._locks = {True: threading.Lock(), False: threading.Lock()}
+
+    @staticmethod
+    def _parser() -> mavlink.MAVLink:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        return parser
+
+    def __call__(self, data: bytes, incoming: bool) -> None:
+        with self._locks[incoming]:
+            try:
+                msgs = self._parsers[incoming].parse_buffer(bytes(data)) or []
+            except mavlink.MAVError:
+                return
+        t = time.time()
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.writer.write(msg.get_msgbuf(), t, link=0 if incoming else 1)

@@ -29,8 +29,6 @@ from dataclasses import replace
 from datetime import UTC, datetime
 from typing import Any
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
 from pathguard.configuration import Config, load_config
 from pathguard.drivers.base import LidarDriver
 from pathguard.errors import InputError, first_cause
@@ -38,9 +36,10 @@ from pathguard.logs import configure_logging, flush_logs, get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
-from pathguard.service.flight_record import FlightRecord, TlogWriter, state_dir_from_env
+from pathguard.service.flight_record import FlightRecord, TlogTap, TlogWriter, state_dir_from_env
 from pathguard.service.flight_state import FILE_NAME as FLIGHT_STATE_FILE
 from pathguard.service.sd_notify import Notifier, watchdog_task
+from pathguard.service.timeline_recorder import TimelineRecorder
 
 log = get_logger("runner")
 
@@ -55,39 +54,13 @@ ROTATE_PERIOD_S = 60.0
 LINK_MARGIN_S = 35.0  # planner worker start-up (spawn + imports on a slow board) before the link wait
 EXIT_OK, EXIT_FAILURE = 0, 1
 ADOPTED_LIDAR_GRACE_S = 1.0  # after adopting a flight, the LIDAR gets this long before READY goes without it
+PICTURES_TIMEOUT_S = 30.0  # a run that ended by itself waits this long for its record's pictures
+PICTURES_STOP_MARGIN_S = 0.3
 FORCED_EXIT_MARGIN_S = 0.8  # stop_timeout_s + this stays below the 5 s a stop may take
 
 
 class RunError(Exception):
     """A start-up condition the service cannot meet (no LIDAR readings in time, ...)."""
-
-
-class TlogTap:
-    """Cuts the link's byte chunks into MAVLink packets for a ``TlogWriter``: the tlog format
-    stamps every packet, and a chunk may hold several (or part of one, on a UART)."""
-
-    def __init__(self, writer: TlogWriter) -> None:
-        self.writer = writer
-        self._parsers = {True: self._parser(), False: self._parser()}
-        self._locks = {True: threading.Lock(), False: threading.Lock()}
-
-    @staticmethod
-    def _parser() -> mavlink.MAVLink:
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
-        return parser
-
-    def __call__(self, data: bytes, incoming: bool) -> None:
-        with self._locks[incoming]:
-            try:
-                msgs = self._parsers[incoming].parse_buffer(bytes(data)) or []
-            except mavlink.MAVError:
-                return
-        t = time.time()
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                continue
-            self.writer.write(msg.get_msgbuf(), t, link=0 if incoming else 1)
 
 
 def make_run_lidar(cfg: Config, vehicle_state: Callable[[], Any]) -> LidarDriver:
@@ -125,6 +98,9 @@ class Runner:
         self.record: FlightRecord | None = None
         self.events: EventLog | None = None
         self.tlog: TlogWriter | None = None
+        self.timeline: TimelineRecorder | None = None
+        self.event_listeners: list[Callable[[dict[str, Any]], None]] = []  # added to the run's event log
+        self._stop_deadline: float | None = None  # monotonic: when a requested stop must be over
         self.last_status = ""
         self.worker_pid: int | None = None
         self._daemon_task: asyncio.Task | None = None
@@ -182,6 +158,7 @@ class Runner:
         if self.events is not None:
             self.events.emit("stopping", reason=reason)
         self.stop.set()
+        self._stop_deadline = time.monotonic() + self.cfg.service.stop_timeout_s
         self._stopper = asyncio.get_running_loop().create_task(self._enforce_stop(), name="stopper")
         # Last resort for a stop that hangs outside Python's reach (a native library's thread):
         # the records are flushed and the process leaves before systemd's SIGKILL.
@@ -191,7 +168,7 @@ class Runner:
 
     def _force_exit(self) -> None:
         log.error("stop_forced", timeout_s=self.cfg.service.stop_timeout_s + FORCED_EXIT_MARGIN_S)
-        for closing in (self.tlog, self.events):
+        for closing in (self.tlog, self.events, self.timeline):
             with contextlib.suppress(Exception):
                 closing.close()
         flush_logs(0.5)
@@ -322,7 +299,8 @@ class Runner:
         self.record = FlightRecord.open(state_dir, keep=cfg.log.records_keep, max_total_mb=cfg.log.record_max_mb)
         self.tlog = TlogWriter(self.record.tlog_path)
         self.events = EventLog(self.record.events_path)
-        self.events.listeners.append(self._on_event)
+        self.timeline = TimelineRecorder(self.record.timeline_path)
+        self.events.listeners.extend([self._on_event, *self.event_listeners])
         self.events.emit("run_started", config=cfg.source, url=cfg.autopilot.url, lidar=cfg.lidar.driver,
                          ready_when=cfg.service.ready_when, record=str(self.record.folder), pid=os.getpid())
         installed = self._install_signals(loop)
@@ -332,7 +310,7 @@ class Runner:
                                     else None)
             self.daemon = Daemon(cfg, targets=self.targets, driver=driver, events=self.events, url=cfg.autopilot.url,
                                  autostart=cfg.service.start_mission, status=self.status,
-                                 state_path=state_dir / FLIGHT_STATE_FILE)
+                                 state_path=state_dir / FLIGHT_STATE_FILE, timeline=self.timeline)
             self._daemon_task = loop.create_task(self.daemon.run(self.stop), name="daemon")
             ready = loop.create_task(self._readiness(), name="readiness")
             helpers = [ready,
@@ -404,9 +382,37 @@ class Runner:
             return
         with contextlib.suppress(Exception):
             self.record.write_summary(self.summary())
-        if self.tlog is not None:
-            self.tlog.close()
-        if self.events is not None:
-            self.events.close()
+        for closing in (self.tlog, self.events, self.timeline):
+            if closing is not None:
+                with contextlib.suppress(Exception):
+                    closing.close()
+        self._draw_pictures()
         log.info("flight_record_closed", folder=str(self.record.folder),
                  tlog_packets=self.tlog.packets if self.tlog else 0)
+
+    def _draw_pictures(self) -> None:
+        """route.png and timeline.png in the record, by a thread given what is left of a stop's time
+        (a signalled stop must still end before systemd's SIGKILL); unfinished, `pathguard review` draws them."""
+        from pathguard.report.review import draw_record
+
+        folder = self.record.folder
+        budget = (PICTURES_TIMEOUT_S if self._stop_deadline is None
+                  else self._stop_deadline - time.monotonic() - PICTURES_STOP_MARGIN_S)
+        if budget <= 0:
+            log.info("pictures_deferred", folder=str(folder), hint=f"pathguard review {folder}")
+            return
+        errors: list[BaseException] = []
+
+        def draw() -> None:
+            try:
+                draw_record(folder)
+            except BaseException as exc:  # reported below; a picture never fails the run
+                errors.append(exc)
+
+        thread = threading.Thread(target=draw, name="pictures", daemon=True)
+        thread.start()
+        thread.join(budget)
+        if thread.is_alive():
+            log.info("pictures_deferred", folder=str(folder), hint=f"pathguard review {folder}")
+        elif errors:
+            log.error("pictures_failed", folder=str(folder), error=f"{type(errors[0]).__name__}: {errors[0]}")

@@ -3,7 +3,9 @@
 The simulated autopilot runs in its own thread and speaks MAVLink over loopback UDP; the
 daemon connects to it through the real MAVSDK exactly as it would to ArduPlane. The simulated
 LIDAR ray-casts from the simulator's true pose. Scenario faults are injected on time or on
-the daemon's events. What the flight leaves: ``events.jsonl``, ``summary.json``, ``route.png``.
+the daemon's events. What the flight leaves (a flight record, as `pathguard run` leaves one):
+``events.jsonl``, ``timeline.jsonl``, ``flight.tlog`` (the MAVLink traffic between the daemon and the
+simulated autopilot), ``summary.json``, ``route.png`` and ``timeline.png``.
 
 With ``autopilot_url`` an external autopilot (ArduPlane SITL) flies instead: no built-in one is
 started, the scenario is placed at that autopilot's Home, the LIDAR's pose and the flown track
@@ -30,9 +32,10 @@ from pathguard.errors import first_cause
 from pathguard.logs import get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
-from pathguard.report.route_png import draw_flight
 from pathguard.service.daemon import Daemon, MissionTargets
+from pathguard.service.flight_record import TIMELINE, TLOG, TlogTap, TlogWriter
 from pathguard.service.lidar_factory import with_pose_telemetry
+from pathguard.service.timeline_recorder import TimelineRecorder
 from pathguard.sim.autopilot import SimAutopilot
 from pathguard.sim.home_world import HomeWorld
 from pathguard.sim.lidar import SimLidar
@@ -129,8 +132,34 @@ class SimFlight:
         if autopilot_url:
             self.world = HomeWorld(self.scenario, self._autopilot_home)
         self.status_text = ""
+        self.timeline: TimelineRecorder | None = None
+        self.tlog: TlogWriter | None = None
+        self._world_written = False
 
     # ------------------------------------------------------------------ lifecycle
+    def _open_record(self, pose: Any) -> None:
+        """The timeline and the tlog beside the events, as in a `pathguard run` record."""
+        if self.out_dir is None:
+            return
+        for name in (TIMELINE, TLOG):
+            (self.out_dir / name).unlink(missing_ok=True)
+        self.timeline = TimelineRecorder(self.out_dir / TIMELINE, pose=pose, true_clearance=self._true_clearance)
+        self.tlog = TlogWriter(self.out_dir / TLOG)
+        self.events.listeners.append(self._on_event)
+
+    def _on_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] == "link_up" and self.tlog is not None and self.daemon.vehicle is not None:
+            self.daemon.vehicle.add_byte_tap(TlogTap(self.tlog))
+
+    def _true_clearance(self, e: float, n: float, alt: float) -> float | None:
+        if not self.world.obstacles:
+            return None
+        return float(self.world.clearance_many(np.array([[e, n, alt]]))[0])
+
+    def _truth_pose(self) -> tuple[float, float, float] | None:
+        t = self.sim.truth if self.sim is not None else None
+        return (t.e_m, t.n_m, t.alt_rel_m) if t is not None else None
+
     async def __aenter__(self) -> SimFlight:
         if self.autopilot_url:
             return await self._enter_external()
@@ -150,8 +179,10 @@ class SimFlight:
         self.lidar = SimLidar(self.world, lambda: sim.truth, cfg.lidar, rate_hz=spec.rate_hz, noise_m=spec.noise_m,
                               dropout_p=spec.dropout_p, seed=self.seed, clock=lambda: sim.sim_time_s,
                               max_range_m=spec.max_range_m)
+        self._open_record(self._truth_pose)
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
-                             reading_clock=lambda: sim.sim_time_s, speedup=self.speedup, autostart=True)
+                             reading_clock=lambda: sim.sim_time_s, speedup=self.speedup, autostart=True,
+                             status=self._set_status, timeline=self.timeline)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample(), name="truth-sampler"),
                        asyncio.create_task(self._inject_faults(), name="faults")]
@@ -171,9 +202,10 @@ class SimFlight:
         pose = TelemetryPose(self._vehicle_state, speedup=self.speedup)
         self.lidar = SimLidar(self.world, pose, cfg.lidar, rate_hz=spec.rate_hz, noise_m=spec.noise_m,
                               dropout_p=spec.dropout_p, seed=self.seed, clock=self.now_s, max_range_m=spec.max_range_m)
+        self._open_record(None)  # the telemetry's position: no truth to read from an external autopilot
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
                              reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status,
-                             prepare=self._prepare_autopilot)
+                             prepare=self._prepare_autopilot, timeline=self.timeline)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
                        asyncio.create_task(self._inject_faults(), name="faults")]
@@ -224,8 +256,10 @@ class SimFlight:
                 await task
         if self.sim is not None:
             await asyncio.to_thread(self.sim.stop)
-        if self.events is not None:
-            self.events.close()
+        self._write_world()
+        for closing in (self.events, self.timeline, self.tlog):
+            if closing is not None:
+                closing.close()
 
     async def _run_daemon(self) -> None:
         try:
@@ -389,30 +423,27 @@ class SimFlight:
             **({"autopilot_setup": self.autopilot_setup} if self.autopilot_url else {}),
         }
 
+    def _write_world(self) -> None:
+        """The true obstacles, once they are placed (at an external autopilot's Home, known only in flight)."""
+        if self.timeline is None or self._world_written:
+            return
+        with contextlib.suppress(Exception):
+            circles = [(o.e_m, o.n_m, o.radius_m) for o in self.world.obstacles if hasattr(o, "radius_m")]
+            polygons = [box_corners(o) for o in self.world.obstacles if hasattr(o, "size_e_m")]
+            self.timeline.write_world(circles, polygons)
+            self._world_written = True
+
     def write_report(self, out_dir: str | Path | None = None) -> dict[str, Any]:
+        """summary.json beside the record, and the record's pictures drawn from it (as `pathguard review` does)."""
+        from pathguard.report.review import draw_record
+
         out = Path(out_dir or self.out_dir)
         out.mkdir(parents=True, exist_ok=True)
         summary = self.summary()
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        self.draw(out / "route.png", summary)
+        self._write_world()
+        for flushing in (self.events, self.timeline, self.tlog):
+            if flushing is not None:
+                flushing.flush()
+        draw_record(self.out_dir or out, out)
         return summary
-
-    def draw(self, path: Path, summary: dict[str, Any]) -> None:
-        d = self.daemon.decision
-        enu = np.array(self.scenario.tp_enu()).reshape(-1, 3)[:, :2] if d is None else d.tps_xy
-        labels = [p.name or f"TP{i + 1}" for i, p in enumerate(self.scenario.tps)] if d is None else d.labels
-        planned = d.initial_plan.route_xy() if d is not None and d.initial_plan is not None else enu
-        planned = np.vstack([np.zeros((1, 2)), planned])
-        replanned = [np.vstack([p.route_xy()]) for p in (d.replanned if d else [])]
-        obstacles = [(o.e_m, o.n_m, o.radius_m) for o in self.world.obstacles if hasattr(o, "radius_m")]
-        polygons = [box_corners(o) for o in self.world.obstacles if hasattr(o, "size_e_m")]
-        known = [(o.x_m, o.y_m, o.radius_m) for o in d.obstacles.obstacles] if d else []
-        track = np.array(self.track).reshape(-1, 3)[:, :2]
-        title = (f"{self.scenario.name}: {'completed' if summary['completed'] else 'NOT completed'}, "
-                 f"{len(summary['tps_visited'])}/{summary['tps_planned']} TPs, {summary['reroutes']} reroutes, "
-                 f"min clearance {summary['min_clearance_m']} m")
-        draw_flight(path, tps_xy=enu, labels=labels, planned_xy=planned, track_xy=track, obstacles=obstacles,
-                    obstacle_polygons=polygons,
-                    known_obstacles=known, safety_m=self.config.avoidance.safety_radius_m,
-                    temporary_xy=np.array(d.temporary_xy) if d and d.temporary_xy else None,
-                    replanned_xy=replanned, title=title)
