@@ -7,71 +7,21 @@ terminal applies them) and the record folder: pictures, tlog, and `pathguard rev
 
 from __future__ import annotations
 
-import fcntl
 import json
-import os
-import pty
 import re
-import struct
 import subprocess
 import sys
-import termios
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from pathguard.testing.terminal import STATUS, Terminal, run_on_pty
+
 pytestmark = pytest.mark.slow
 
 COLUMNS = 160
-STATUS = re.compile(r"^t +[\d.]+ s \| ")  # the status line's start
 LOG = re.compile(r"^\d\d:\d\d:\d\d  |^\d{4}-\d\d-\d\dT")  # a pilot line or a full log line
-
-
-@dataclass
-class Terminal:
-    rows: list[str]  # every row the terminal showed, in order (scrolled off ones included)
-    status_drawn: list[str]  # every status line drawn, in order
-    unknown_escapes: list[str]
-
-
-def replay(data: str) -> Terminal:
-    """The rows a terminal shows for ``data`` (CR, ESC[2K, LF; other escapes are collected)."""
-    rows: list[str] = []
-    row: list[str] = []
-    col = 0
-    drawn: list[str] = []
-    unknown: list[str] = []
-    i = 0
-    while i < len(data):
-        ch = data[i]
-        if data.startswith("\x1b[2K", i):
-            row, i = [], i + 4
-            continue
-        if ch == "\x1b":
-            m = re.match(r"\x1b\[[0-9;?]*[A-Za-z]", data[i:])
-            unknown.append(m.group(0) if m else data[i:i + 3])
-            i += len(m.group(0)) if m else 1
-            continue
-        if ch == "\r":
-            text = "".join(row)
-            if STATUS.match(text):
-                drawn.append(text)
-            col = 0
-        elif ch == "\n":
-            rows.append("".join(row))
-            row, col = [], 0
-        else:
-            if col < len(row):
-                row[col] = ch
-            else:
-                row.append(ch)
-            col += 1
-        i += 1
-    if row:
-        rows.append("".join(row))
-    return Terminal(rows=rows, status_drawn=drawn, unknown_escapes=unknown)
 
 
 @dataclass
@@ -85,27 +35,9 @@ class Flight:
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory: pytest.TempPathFactory) -> Flight:
     out = tmp_path_factory.mktemp("figure6-pty") / "record"
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, COLUMNS, 0, 0))
-    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
-    proc = subprocess.Popen([sys.executable, "-m", "pathguard", "sim", "--scenario", "figure6", "--speedup", "25",
-                             "--out", str(out)], stdin=slave, stdout=slave, stderr=slave, env=env,
-                            close_fds=True, start_new_session=True)
-    os.close(slave)
-    chunks: list[bytes] = []
-    deadline = time.monotonic() + 150
-    while time.monotonic() < deadline:
-        try:
-            data = os.read(master, 65536)
-        except OSError:  # EIO: every holder of the slave has closed it
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    code = proc.wait(timeout=30)
-    raw = b"".join(chunks).decode("utf-8", errors="replace")
-    return Flight(out=out, terminal=replay(raw), exit_code=code, raw=raw)
+    run = run_on_pty([sys.executable, "-m", "pathguard", "sim", "--scenario", "figure6", "--speedup", "25",
+                      "--out", str(out)], columns=COLUMNS)
+    return Flight(out=out, terminal=run.terminal, exit_code=run.exit_code, raw=run.output)
 
 
 def test_the_flight_completes_on_a_terminal(flight: Flight) -> None:

@@ -211,3 +211,26 @@ def test_the_tlog_holds_each_packet_once(life: Lifetime) -> None:
     assert 0 == repeats
     summary = json.loads((life.record / "summary.json").read_text())
     assert packets == summary["tlog_packets"]
+
+
+def test_review_draws_and_tells_a_run_record(life: Lifetime, tmp_path: Path) -> None:
+    """`pathguard review` on the record the service left: the run's samples, both pictures, the account."""
+    import contextlib
+    import io
+
+    from pathguard.cli import main
+    from pathguard.report.record import load_record
+
+    assert life.record is not None
+    review = load_record(life.record)
+    assert "run" == review.kind and len(review.samples) > 10 and review.labels, review.problems
+    assert set(review.samples.mode) <= {"MANUAL", "TAKEOFF", "AUTO", "GUIDED"}, set(review.samples.mode)
+    assert review.routes and review.routes[0]["source"] == "initial"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["review", str(life.record), "--out", str(tmp_path)])
+    assert 0 == code
+    text = out.getvalue()
+    assert text.startswith(f"run record {life.record}") and "stopped: SIGTERM" in text, text
+    for name in ("route.png", "timeline.png"):
+        assert (tmp_path / name).stat().st_size > 10_000

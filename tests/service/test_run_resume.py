@@ -111,6 +111,8 @@ def fly_with_kills(tmp_path: Path, url: str, track: Track, kill_points: list) ->
     assert all("mission_started" not in [e["kind"] for e in ev] for ev in runs_events[1:])
     assert all(any(e["kind"] == "adopted" for e in ev) for ev in runs_events[1:])
     assert "home_reached" in [e["kind"] for e in runs_events[-1]]
+    # The run that finished the flight drew its record's pictures itself; the killed ones could not.
+    assert all((records[-1] / name).stat().st_size > 10_000 for name in ("route.png", "timeline.png"))
     # Not a new flight: never disarmed, never back on the ground, from the first kill on.
     after_kill = track.points[kills[0]:]
     assert all(armed for *_, armed in after_kill)
