@@ -53,7 +53,9 @@ from pathguard.report.stats import percentiles_ms
 
 log = get_logger("decision")
 
-TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery
+TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the map's feed
+MIN_PASS_M = 3.0  # a keep-out narrowed for a TP beside it still keeps this far outside the obstacle
+MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
 HOME_REACHED_M = 90.0  # RTL loiters round Home; inside this the tour is closed
@@ -131,6 +133,10 @@ class DecisionTask:
         self._reached_count = 0
         self._last_mode: int | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
+        self._told_obstacles: set[int] = set()  # obstacles an "obstacle" event has named
+        self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
+        self._returns: dict[str, float] = {}  # each horizontal sector's return at the last map tick
+        self._head_obstacle: int | None = None  # the obstacle the head sector localized last
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
@@ -169,16 +175,27 @@ class DecisionTask:
         return np.array([s.e_m, s.n_m], dtype=float)
 
     def _circles(self, keep_clear: np.ndarray) -> list[tuple[float, float, float]]:
-        """Inflated obstacles, shrunk where needed so no point we must fly to lies inside one."""
+        """Inflated obstacles, narrowed where a point we must fly to lies in the margin, but never below the
+        obstacle itself (plus ``MIN_PASS_M``); a point that lies even that close is reported once."""
         out = []
         # A waypoint counts as reached acceptance_radius_m before it, so detours are that much wider.
         margin = self.cfg.avoidance.safety_radius_m + self.cfg.mission.acceptance_radius_m
-        for x, y, r in self.obstacles.circles(margin):
+        for o in self.obstacles.obstacles:
+            r = o.radius_m + margin
             if len(keep_clear):
-                nearest = float(np.min(np.hypot(keep_clear[:, 0] - x, keep_clear[:, 1] - y)))
-                r = min(r, nearest - 1.0)
+                d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
+                nearest = float(np.min(d))
+                r = min(r, max(nearest - 1.0, o.radius_m + MIN_PASS_M))
+                if nearest - 1.0 < o.radius_m + MIN_PASS_M:
+                    # The planner cannot route to a point inside a circle: this one narrows it further.
+                    r = nearest - 1.0
+                    key = (o.id, int(np.argmin(d)))
+                    if key not in self._inside_told:
+                        self._inside_told.add(key)
+                        self.events.emit("point_inside_obstacle", obstacle=o.id, distance_m=round(nearest, 1),
+                                         radius_m=round(o.radius_m, 1))
             if r > 1.0:
-                out.append((x, y, r))
+                out.append((o.x_m, o.y_m, r))
         return out
 
     # ------------------------------------------------------------------ start-up
@@ -247,6 +264,7 @@ class DecisionTask:
         self.reroutes, self.replans = int(state.get("reroutes", 0)), int(state.get("replans", 0))
         restored = self.obstacles.restore(state.get("obstacles", []), self.reading_clock())
         self._answered = {o.id for o in restored}
+        self._told_obstacles = {o.id for o in restored}
         self.failsafe = state.get("failsafe")
         plan, how = None, "no_state"
         for key in ("plan", "uploading"):
@@ -468,11 +486,40 @@ class DecisionTask:
             ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
             obstacle, new = self.obstacles.add_hit(pos, ray, sector.range_m, now)
             ids.add(obstacle.id)
-            if new:
+            if name == "head":
+                self._head_obstacle = obstacle.id
+            if new or obstacle.id not in self._told_obstacles:  # mapped before from passing returns: told now
+                self._told_obstacles.add(obstacle.id)
                 self.epoch += 1
                 self._untold.append(("obstacle", {"sector": name, "range_m": round(sector.range_m, 2),
                                                   "epoch": self.epoch, **obstacle.as_dict()}))
         return ids
+
+    def _map_returns(self, s: VehicleState, now: float) -> None:
+        """Every return the horizontal beams hold for two ticks feeds the map (at the tick's rate, as
+        ArduPilot's AP_OADatabase throttles its feed), blocked or not: a wall passed on the side is
+        mapped along its length, and a replan avoids what was seen, not only what was steered for.
+        One tick's return alone (a spike) is not mapped."""
+        sweep = self.reader.sweep
+        returns: dict[str, float] = {}
+        if not self._flying(s):
+            self._returns = returns
+            return
+        pos = (s.e_m, s.n_m, s.alt_rel_m)
+        for name in HORIZONTAL_SECTORS:
+            sector = sweep[name]
+            if not sector.valid or sector.ground or sector.range_m is None or not math.isfinite(sector.range_m):
+                continue
+            returns[name] = sector.range_m
+            before = self._returns.get(name)
+            if before is None or abs(before - sector.range_m) > MAP_PERSIST_M:
+                continue
+            sc = self.cfg.lidar.sectors[name]
+            ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
+            obstacle, new = self.obstacles.add_hit(pos, ray, sector.range_m, now)
+            if new:
+                self.events.emit("obstacle_mapped", sector=name, range_m=round(sector.range_m, 2), **obstacle.as_dict())
+        self._returns = returns
 
     def _tell(self) -> None:
         """Emit the events held back while a reflex was due (writing them costs ~0.2 ms each)."""
@@ -554,7 +601,10 @@ class DecisionTask:
         if row.decision in ("climb", "sharp_climb"):
             await self._climb(epoch, row, ids, sweep, s, t_reading)
             return
-        obstacle = max((o for o in self.obstacles.obstacles if o.id in ids), key=lambda o: o.n_hits, default=None)
+        # The detour is round what blocks the heading; a side beam's obstacle (a wall beside) is only kept out.
+        seen = [o for o in self.obstacles.obstacles if o.id in ids]
+        obstacle = next((o for o in seen if o.id == self._head_obstacle), None) or max(
+            seen, key=lambda o: o.n_hits, default=None)
         if obstacle is None:
             return
         remaining = self.remaining
@@ -746,6 +796,7 @@ class DecisionTask:
         now = self.reading_clock()
         for gone in self.obstacles.expire(now):
             self.events.emit("obstacle_forgotten", id=gone.id)
+        self._map_returns(s, now)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
         await self._retry_pending(s)
