@@ -55,6 +55,7 @@ log = get_logger("decision")
 
 TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the map's feed
 MIN_PASS_M = 3.0  # a keep-out narrowed for a TP beside it still keeps this far outside the obstacle
+RESUME_TRIES = 3  # failed uploads after a climb before the aircraft is sent home
 MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
@@ -77,6 +78,7 @@ class Manoeuvre:
     clear_since_s: float | None = None
     side: str | None = None
     next_tp: int | None = None  # the TP a turn committed to (index into the mission's TPs)
+    resume_plan: Any = None  # the plan ``resume_seq`` numbers (a later upload may have replaced it)
 
 
 @dataclass
@@ -137,6 +139,7 @@ class DecisionTask:
         self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
         self._returns: dict[str, float] = {}  # each horizontal sector's return at the last map tick
         self._head_obstacle: int | None = None  # the obstacle the head sector localized last
+        self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
@@ -780,7 +783,8 @@ class DecisionTask:
         seq = s.mission_current or 1
         leg = self.plan.role_of(seq)
         target = np.array(leg.xy) if leg is not None and leg.role != "return" else np.zeros(2)
-        self.manoeuvre = Manoeuvre("climb", epoch, set(ids), self.reading_clock(), resume_seq=seq)
+        self.manoeuvre = Manoeuvre("climb", epoch, set(ids), self.reading_clock(), resume_seq=seq,
+                                   resume_plan=self.plan)
         self.reroutes += 1
         reflex = await self.reflex.start(row, target, s.alt_rel_m + gain, t_reading, self._tell)
         try:
@@ -814,10 +818,44 @@ class DecisionTask:
         m.clear_since_s = m.clear_since_s or now
         behind = all(np.dot(heading_vector(s.heading_deg), np.array([o.x_m - s.e_m, o.y_m - s.n_m])) < 0
                      for o in self.obstacles.obstacles if o.id in m.obstacles)
-        if now - m.clear_since_s >= CLIMB_CLEAR_S and behind and m.epoch == self.epoch:
+        if (now - m.clear_since_s >= CLIMB_CLEAR_S and behind and m.epoch == self.epoch
+                and await self._back_on_route(self._resume_seq(m))):
             self.manoeuvre = None
-            await self.mission.resume_auto(m.resume_seq or 1)
             self.events.emit("manoeuvre_done", manoeuvre="climb", epoch=m.epoch, resume_seq=m.resume_seq)
+
+    def _resume_seq(self, m: Manoeuvre) -> int:
+        """The climb's item to resume at, in the plan in force now (an upload may have replaced the plan
+        it was taken from): the same leg where it still is, else the new plan's first item."""
+        seq, old, plan = m.resume_seq or 1, m.resume_plan, self.plan
+        if old is None or plan is None or plan is old:
+            return seq
+        leg = old.role_of(seq)
+        same = [i for i, other in enumerate(plan.legs, 1) if leg is not None and other.xy == leg.xy]
+        return same[0] if same else 1
+
+    async def _back_on_route(self, seq: int) -> bool:
+        """AUTO at ``seq`` on a verified mission: the one on board, else the plan in force uploaded again
+        (a reroute cut off by the climb may have left a half-written one). After ``RESUME_TRIES`` failed
+        uploads the aircraft goes home (RTL), told to the ground station: never left circling in GUIDED."""
+        if self.vehicle.mission_on_vehicle_verified:
+            await self.mission.resume_auto(seq)
+            return True
+        if self.plan is not None:
+            plan = replace(self.plan, epoch=self.epoch)
+            if await self.mission.activate(plan):
+                self._resume_failures = 0
+                await self.mission.resume_auto(seq)
+                self.events.emit("route_restored", source=plan.source, epoch=plan.epoch, resume_seq=seq)
+                return True
+        self._resume_failures += 1
+        if self._resume_failures < RESUME_TRIES:
+            return False  # the next tick tries again
+        self._resume_failures = 0
+        await self.mission.set_mode(PlaneMode.RTL)
+        self.events.emit("route_lost_rtl", tries=RESUME_TRIES, reason="no verified mission to resume")
+        with contextlib.suppress(Exception):
+            await self.vehicle.statustext("pathguard: no verified mission to resume, RTL", 4)
+        return True
 
     async def _retry_pending(self, s: VehicleState) -> None:
         """A reroute whose upload failed: try again while the situation is the same."""
