@@ -7,10 +7,10 @@ import importlib
 
 from pathguard.commands import common
 
-HELP = "run a benchmark and print JSON: plan, sensor, link, e2e, faults, fidelity"
+HELP = "run a benchmark and print JSON: plan, sensor, link, e2e, faults, fidelity, avoid"
 
 # benchmark name -> module in pathguard.bench
-BENCHES = ("plan", "sensor", "link", "e2e", "faults", "fidelity")
+BENCHES = ("plan", "sensor", "link", "e2e", "faults", "fidelity", "avoid")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

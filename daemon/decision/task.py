@@ -20,6 +20,7 @@ import contextlib
 import itertools
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -57,6 +58,8 @@ TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the ma
 MIN_PASS_M = 3.0  # a keep-out narrowed for a TP beside it still keeps this far outside the obstacle
 RESUME_TRIES = 3  # failed uploads after a climb before the aircraft is sent home
 MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
+COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
+TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
 HOME_REACHED_M = 90.0  # RTL loiters round Home; inside this the tour is closed
@@ -139,6 +142,8 @@ class DecisionTask:
         self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
         self._returns: dict[str, float] = {}  # each horizontal sector's return at the last map tick
         self._head_obstacle: int | None = None  # the obstacle the head sector localized last
+        self._mapped_by: dict[int, str] = {}  # the sector whose returns first mapped each obstacle
+        self._track: deque[tuple[float, float, float]] = deque()  # (t, e, n) over the last COURSE_WINDOW_S
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
@@ -521,6 +526,7 @@ class DecisionTask:
             ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
             obstacle, new = self.obstacles.add_hit(pos, ray, sector.range_m, now)
             if new:
+                self._mapped_by[obstacle.id] = name
                 self.events.emit("obstacle_mapped", sector=name, range_m=round(sector.range_m, 2), **obstacle.as_dict())
         self._returns = returns
 
@@ -553,6 +559,10 @@ class DecisionTask:
             route = np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)])
             if not route_blocked(route, self._circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
                 return False  # the route in force already passes it
+        self._start_flow(row, ids, sweep, s)
+        return True
+
+    def _start_flow(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, **why: Any) -> None:
         self.epoch += 1
         if self._flow is not None and not self._flow.done():
             self._tell()  # cancelling the older flow logs events of its own: what caused that comes first
@@ -561,10 +571,49 @@ class DecisionTask:
             "epoch": self.epoch, "bits": row.bits, "case": row.case, "decision": row.decision, "nn_side": row.nn_side,
             "head_range_m": round(sweep["head"].range_m or -1, 2), "aileron_deg": row.surfaces.aileron_deg,
             "elevator_deg": row.surfaces.elevator_deg, "rudder_deg": row.surfaces.rudder_deg,
-            "throttle_pct": row.surfaces.throttle_pct}))
+            "throttle_pct": row.surfaces.throttle_pct, **why}))
         self._flow = asyncio.create_task(self._reroute_flow(self.epoch, row, ids, sweep, s), name="reroute")
         self._flow.add_done_callback(self._flow_done)
-        return True
+
+    def _course(self, s: VehicleState, now: float) -> np.ndarray | None:
+        """Unit vector of the track over the ground (from the last second's positions): in a crosswind
+        the nose, and so the head beam, points up to asin(wind / airspeed) off where the aircraft goes."""
+        self._track.append((now, s.e_m, s.n_m))
+        while len(self._track) > 2 and now - self._track[0][0] > COURSE_WINDOW_S:
+            self._track.popleft()
+        _, e0, n0 = self._track[0]
+        d = np.array([s.e_m - e0, s.n_m - n0])
+        moved = float(np.hypot(*d))
+        return d / moved if moved > 2.0 else None
+
+    def _check_track(self, s: VehicleState, now: float) -> None:
+        """A mapped obstacle on the track ahead, inside the head's block distance, that no manoeuvre
+        answers and the head beam has not blocked on (a crosswind's crab, a side beam's sighting): the
+        same decision as a blocked head, Table 1 with the head bit set."""
+        course = self._course(s, now) if self._flying(s) and math.isfinite(s.e_m) else None
+        if course is None or self.manoeuvre is not None or (self._flow is not None and not self._flow.done()):
+            return
+        reach = self.reader.threshold_m("head")
+        pos = self._position(s)
+        for o in self.obstacles.obstacles:
+            if o.id in self._answered:
+                continue
+            v = np.array([o.x_m, o.y_m]) - pos
+            along, lateral = float(v @ course), abs(float(v[0] * course[1] - v[1] * course[0]))
+            if 0.0 < along - o.radius_m < reach and lateral < o.radius_m + TRACK_PASS_M:
+                sweep = self.reader.sweep
+                blocked = {**sweep.blocked, "head": True}
+                self._head_obstacle = o.id
+                if o.id not in self._told_obstacles:  # told now, so the head's sighting of it is no new epoch
+                    self._told_obstacles.add(o.id)
+                    self.epoch += 1
+                    self._untold.append(("obstacle", {"sector": self._mapped_by.get(o.id, "track"), "trigger": "track",
+                                                      "range_m": round(along - o.radius_m, 2), "epoch": self.epoch,
+                                                      **o.as_dict()}))
+                self._start_flow(self.table.decide(blocked), {o.id}, sweep, s, trigger="track",
+                                 obstacle=o.id, along_m=round(along - o.radius_m, 1))
+                self._tell()
+                return
 
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
@@ -801,6 +850,7 @@ class DecisionTask:
         for gone in self.obstacles.expire(now):
             self.events.emit("obstacle_forgotten", id=gone.id)
         self._map_returns(s, now)
+        self._check_track(s, now)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
         await self._retry_pending(s)
