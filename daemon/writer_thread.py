@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import json
 import threading
 import weakref
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+from pathlib import Path
+from typing import Any, TextIO
 
 MAX_PENDING = 50_000  # lines; at ~200 bytes each, ~10 MB at most while a sink stalls
 _live: weakref.WeakSet[WriterThread] = weakref.WeakSet()
@@ -106,3 +108,44 @@ class WriterThread:
 def _drain_all() -> None:
     for writer in list(_live):
         writer.flush(1.0)
+
+
+class JsonLinesFile:
+    """A file of JSON lines appended by a ``WriterThread``: the object is serialised in the thread,
+    and the first failed write is reported once through ``on_error`` (a full card fails them all)."""
+
+    def __init__(self, path: str | Path, *, name: str, on_error: Callable[[BaseException], None],
+                 default: Callable[[Any], Any] | None = None, compact: bool = False) -> None:
+        self._file: TextIO | None = Path(path).open("a", encoding="utf-8")  # noqa: SIM115 (held open for the run)
+        self._told = False
+        self._report = on_error
+        self._writer: WriterThread | None = WriterThread(
+            self._file, name=name, on_error=self._failed,
+            render=lambda row: json.dumps(row, separators=(",", ":") if compact else None, default=default) + "\n")
+
+    @property
+    def errors(self) -> int:
+        return self._writer.errors if self._writer is not None else 0
+
+    def _failed(self, exc: BaseException) -> None:
+        if not self._told:
+            self._told = True
+            self._report(exc)
+
+    def write(self, row: Any) -> None:
+        if self._writer is not None:
+            self._writer.write(row)
+
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Returns once every row so far is in the file (or counted as failed): True, or False when
+        ``timeout_s`` passed first (a stalled sink)."""
+        return self._writer.flush(timeout_s) if self._writer is not None else True
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._file is not None:
+            with contextlib.suppress(OSError):  # the buffered tail of a full card
+                self._file.close()
+            self._file = None

@@ -10,16 +10,14 @@ that clock too (``sim_t_s``).
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import json
 import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from pathguard.logs import get_logger
-from pathguard.writer_thread import WriterThread
+from pathguard.writer_thread import JsonLinesFile
 
 log = get_logger("events")
 
@@ -27,12 +25,9 @@ log = get_logger("events")
 class EventLog:
     def __init__(self, path: str | Path | None = None, *, clock: Callable[[], float] | None = None,
                  keep: int = 100_000) -> None:
-        # Held open for the daemon's lifetime; close() releases it.
-        self._file: TextIO | None = Path(path).open("a", encoding="utf-8") if path else None  # noqa: SIM115
-        # Serialised in the writer thread too: emit() only queues the event.
-        self._writer = WriterThread(self._file, name="events", on_error=self._write_failed,
-                                    render=lambda e: json.dumps(e, default=_jsonable) + "\n") if self._file else None
-        self._told_error = False
+        # Held open for the daemon's lifetime; close() releases it. Serialised in the writer thread too.
+        self._lines = JsonLinesFile(path, name="events", on_error=self._write_failed,
+                                    default=_jsonable) if path else None
         self._t0 = time.monotonic()
         self._clock = clock
         self._keep = keep
@@ -51,8 +46,8 @@ class EventLog:
         self.counts[kind] += 1
         if len(self.events) < self._keep:
             self.events.append(event)
-        if self._writer is not None:
-            self._writer.write(event)
+        if self._lines is not None:
+            self._lines.write(event)
         log.info(kind, **{k: v for k, v in fields.items() if not isinstance(v, list | dict)})
         for listener in list(self.listeners):
             try:
@@ -91,26 +86,19 @@ class EventLog:
 
     @property
     def write_errors(self) -> int:
-        return self._writer.errors if self._writer is not None else 0
+        return self._lines.errors if self._lines is not None else 0
 
     def _write_failed(self, exc: BaseException) -> None:
-        if not self._told_error:  # once: a full card fails every write after it
-            self._told_error = True
-            log.error("event_log_write_failed", error=f"{type(exc).__name__}: {exc}")
+        log.error("event_log_write_failed", error=f"{type(exc).__name__}: {exc}")
 
     def flush(self) -> None:
         """Returns once every event so far is in the file (or counted as failed)."""
-        if self._writer is not None:
-            self._writer.flush()
+        if self._lines is not None:
+            self._lines.flush()
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-        if self._file is not None:
-            with contextlib.suppress(OSError):  # the buffered tail of a full card
-                self._file.close()
-            self._file = None
+        if self._lines is not None:
+            self._lines.close()
 
 
 def _jsonable(value: Any) -> Any:

@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
 from pathguard.logs import get_logger
-from pathguard.writer_thread import WriterThread
+from pathguard.writer_thread import JsonLinesFile
 
 log = get_logger("timeline")
 
@@ -49,10 +48,7 @@ class TimelineRecorder:
         self.pose = pose
         self.true_clearance = true_clearance
         self.period_s = period_s
-        self._file: TextIO | None = self.path.open("a", encoding="utf-8")  # held open for the run
-        self._writer = WriterThread(self._file, name="timeline", on_error=self._failed,
-                                    render=lambda row: json.dumps(row, separators=(",", ":")) + "\n")
-        self._told = False
+        self._lines = JsonLinesFile(self.path, name="timeline", on_error=self._failed, compact=True)
         self._plan_id: int | None = None
         self._temporary = 0
         self._map_key: tuple | None = None
@@ -61,8 +57,7 @@ class TimelineRecorder:
         self.samples = 0
 
     def write(self, row: dict[str, Any]) -> None:
-        if self._writer is not None:
-            self._writer.write(row)
+        self._lines.write(row)
 
     def write_world(self, circles: list[tuple[float, float, float]], polygons: list[np.ndarray]) -> None:
         """The true obstacles of a simulated flight, drawn in its review."""
@@ -70,9 +65,7 @@ class TimelineRecorder:
                     "polygons": [np.round(np.asarray(p, dtype=float), 2).tolist() for p in polygons]})
 
     def _failed(self, exc: BaseException) -> None:
-        if not self._told:
-            self._told = True
-            log.error("timeline_write_failed", path=str(self.path), error=f"{type(exc).__name__}: {exc}")
+        log.error("timeline_write_failed", path=str(self.path), error=f"{type(exc).__name__}: {exc}")
 
     async def run(self, daemon: Any) -> None:
         try:
@@ -143,14 +136,7 @@ class TimelineRecorder:
         self._map_t = daemon.events.now()
 
     def flush(self) -> None:
-        if self._writer is not None:
-            self._writer.flush()
+        self._lines.flush()
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-        if self._file is not None:
-            with contextlib.suppress(OSError):
-                self._file.close()
-            self._file = None
+        self._lines.close()

@@ -51,7 +51,7 @@ def test_a_sink_nobody_reads_never_blocks_the_writer(tmp_path: Path) -> None:
         threading.Thread(target=emit_many, daemon=True).start()
         assert done.wait(20.0), "emit blocked on a stalled sink"
         assert 10_000 == log.counts["tick"]
-        assert log._writer is not None and log._writer.flush(0.2) is False  # the stall is real: still pending
+        assert log._lines is not None and log._lines.flush(0.2) is False  # the stall is real: still pending
     finally:
         os.close(reader)  # the writer's blocked write now fails with EPIPE: counted, not raised
     log.close()
