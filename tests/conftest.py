@@ -20,9 +20,13 @@ def _default_logging():
     captured stream must not leave the next test writing to it once it is closed."""
     import structlog
 
+    from pathguard import logs
+
     structlog.reset_defaults()
+    logs._queued = False  # a test that queued its logs (as the CLI does) must not queue the next one's
     yield
     structlog.reset_defaults()
+    logs._queued = False
 
 
 @pytest.fixture(scope="session")

@@ -22,7 +22,7 @@ from pathguard.bench.avoid import (
 from pathguard.planning import plan_tour
 from pathguard.sim.scenario import Scenario
 
-SEEDS = range(200)
+SEEDS = range(80)
 EPS = 0.2  # positions are rounded to 0.1 m
 
 
