@@ -33,7 +33,7 @@ from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reflex import Reflex
-from pathguard.decision.reroute import heading_vector, plan_reroute
+from pathguard.decision.reroute import heading_vector, nearest_reachable, plan_reroute, side_of
 from pathguard.decision.resume import (
     STATE_VERSION,
     mission_fingerprint,
@@ -575,6 +575,28 @@ class DecisionTask:
         self._flow = asyncio.create_task(self._reroute_flow(self.epoch, row, ids, sweep, s), name="reroute")
         self._flow.add_done_callback(self._flow_done)
 
+    def _barrier_end(self, obstacle: Any, pos: np.ndarray, side: str) -> tuple[float, float, float]:
+        """The circle (x, y, radius + safety) a detour on ``side`` must pass: the obstacle's own, or where
+        known obstacles join it with no gap the aircraft could fly through (2 safety radii, a wall mapped
+        as a chain of circles), the last one of the chain on that side, so the wall is passed at its end
+        rather than by weaving along it from link to link."""
+        safety = self.cfg.avoidance.safety_radius_m
+        others = list(self.obstacles.obstacles)
+        group, frontier = {obstacle.id: obstacle}, [obstacle]
+        while frontier:
+            a = frontier.pop()
+            for b in others:
+                gap = math.hypot(a.x_m - b.x_m, a.y_m - b.y_m) - a.radius_m - b.radius_m
+                if b.id not in group and gap < 2 * safety:
+                    group[b.id] = b
+                    frontier.append(b)
+        axis = np.array([obstacle.x_m, obstacle.y_m]) - pos
+        axis /= max(1e-9, float(np.hypot(*axis)))
+        right = np.array([axis[1], -axis[0]])
+        sign = 1.0 if side == "right" else -1.0
+        end = max(group.values(), key=lambda o: sign * float((np.array([o.x_m, o.y_m]) - pos) @ right) + o.radius_m)
+        return (end.x_m, end.y_m, end.radius_m + safety)
+
     def _course(self, s: VehicleState, now: float) -> np.ndarray | None:
         """Unit vector of the track over the ground (from the last second's positions): in a crosswind
         the nose, and so the head beam, points up to asin(wind / airspeed) off where the aircraft goes."""
@@ -666,6 +688,9 @@ class DecisionTask:
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
         if previous is not None and ids <= previous.obstacles and side in (None, previous.side):
             side = previous.side  # tightening the same turn round the same obstacle: keep its side
+        if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
+            toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
+            circle = self._barrier_end(obstacle, pos, toward)
         rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m)
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
