@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import os
 import sys
 
@@ -47,16 +46,10 @@ async def _run(runner, view) -> int:
         return await runner.run()
     from pathguard.console.live_view import status_line
 
-    view.status = lambda: status_line(runner.daemon, runner.events.now() if runner.events else None,
-                                      runner.last_status)
     runner.event_listeners.append(view.poke)
-    live = asyncio.create_task(view.run(), name="live-view")
-    try:
+    async with view.shown(lambda: status_line(runner.daemon, runner.events.now() if runner.events else None,
+                                              runner.last_status)):
         return await runner.run()
-    finally:
-        live.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await live
 
 
 def main(args: argparse.Namespace) -> int:

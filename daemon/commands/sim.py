@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import sys
 from datetime import datetime
 from pathlib import Path
@@ -63,20 +62,14 @@ async def _fly_against(args: argparse.Namespace, out: Path, autopilot: str | Non
     async with SimFlight(args.scenario, out_dir=out, speedup=args.speedup, config=cfg, seed=args.seed,
                          autopilot_url=autopilot, scenario_aircraft=not args.autopilot_aircraft) as flight:
         view = getattr(args, "_live_view", None)
-        live = None
-        if view is not None:
+        if view is None:
+            await flight.finished(args.timeout)
+        else:
             from pathguard.console.live_view import status_line
 
-            view.status = lambda: status_line(flight.daemon, flight.now_s(), flight.status_text)
             flight.events.listeners.append(view.poke)
-            live = asyncio.create_task(view.run(), name="live-view")
-        try:
-            await flight.finished(args.timeout)
-        finally:
-            if live is not None:
-                live.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await live
+            async with view.shown(lambda: status_line(flight.daemon, flight.now_s(), flight.status_text)):
+                await flight.finished(args.timeout)
     return flight.write_report(out)
 
 

@@ -13,7 +13,7 @@ import contextlib
 import math
 import shutil
 import threading
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from typing import Any, TextIO
 
 from pathguard.console.pilot_lines import pilot_line
@@ -95,6 +95,18 @@ class LiveView:
             self._line = line[: self._width()]
             self.stream.write(CLEAR_ROW + self._line)
             self.stream.flush()
+
+    @contextlib.asynccontextmanager
+    async def shown(self, status: Callable[[], str]) -> AsyncIterator[LiveView]:
+        """The view drawn (``status`` gives its line) while the block runs; its last line stays after."""
+        self.status = status
+        task = asyncio.create_task(self.run(), name="live-view")
+        try:
+            yield self
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
 
     async def run(self) -> None:
         # A future per wait, settled by the timer or a poke: a plain await that a cancel always ends

@@ -126,6 +126,16 @@ class MissionOwner:
         self.commanded_mode = PlaneMode.AUTO
         await self.vehicle.resume_auto(seq)
 
+    async def resume_auto_verified(self, seq: int) -> bool:
+        """AUTO at ``seq`` on a verified mission: the one on board, or, when an upload cut off has left it
+        half-written, the plan in force uploaded again (under the current epoch). False: no verified one."""
+        if not self.vehicle.mission_on_vehicle_verified:
+            if self.plan is None or not await self.activate(replace(self.plan, epoch=self.epoch)):
+                return False
+            self.events.emit("route_restored", source=self.plan.source, epoch=self.epoch, resume_seq=seq)
+        await self.resume_auto(seq)
+        return True
+
     async def set_mode(self, mode: int) -> None:
         self.commanded_mode = mode
         await self.vehicle.set_mode(mode)

@@ -55,7 +55,7 @@ from pathguard.report.stats import percentiles_ms
 log = get_logger("decision")
 
 TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the map's feed
-MIN_PASS_M = 3.0  # a keep-out narrowed for a TP beside it still keeps this far outside the obstacle
+MIN_PASS_M = 3.0  # a TP closer than this to an obstacle's edge is reported: its keep-out is all but gone
 RESUME_TRIES = 3  # failed uploads after a climb before the aircraft is sent home
 MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
 COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
@@ -81,7 +81,7 @@ class Manoeuvre:
     clear_since_s: float | None = None
     side: str | None = None
     next_tp: int | None = None  # the TP a turn committed to (index into the mission's TPs)
-    resume_plan: Any = None  # the plan ``resume_seq`` numbers (a later upload may have replaced it)
+    resume_plan: RoutePlan | None = None  # the plan ``resume_seq`` numbers (a later upload may have replaced it)
 
 
 @dataclass
@@ -183,8 +183,8 @@ class DecisionTask:
         return np.array([s.e_m, s.n_m], dtype=float)
 
     def _circles(self, keep_clear: np.ndarray) -> list[tuple[float, float, float]]:
-        """Inflated obstacles, narrowed where a point we must fly to lies in the margin, but never below the
-        obstacle itself (plus ``MIN_PASS_M``); a point that lies even that close is reported once."""
+        """Inflated obstacles, narrowed where a point we must fly to lies in the margin (the planner cannot
+        route to a point inside a circle); a point within ``MIN_PASS_M`` of an obstacle itself is reported once."""
         out = []
         # A waypoint counts as reached acceptance_radius_m before it, so detours are that much wider.
         margin = self.cfg.avoidance.safety_radius_m + self.cfg.mission.acceptance_radius_m
@@ -193,10 +193,8 @@ class DecisionTask:
             if len(keep_clear):
                 d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
                 nearest = float(np.min(d))
-                r = min(r, max(nearest - 1.0, o.radius_m + MIN_PASS_M))
+                r = min(r, nearest - 1.0)
                 if nearest - 1.0 < o.radius_m + MIN_PASS_M:
-                    # The planner cannot route to a point inside a circle: this one narrows it further.
-                    r = nearest - 1.0
                     key = (o.id, int(np.argmin(d)))
                     if key not in self._inside_told:
                         self._inside_told.add(key)
@@ -485,23 +483,31 @@ class DecisionTask:
     def _localize(self, sweep: Any, s: VehicleState) -> set[int]:
         """Obstacle ids the blocked horizontal sectors see; bumps the epoch for each new one."""
         ids, now = set(), self.reading_clock()
-        pos = (s.e_m, s.n_m, s.alt_rel_m)
         for name in HORIZONTAL_SECTORS:
             sector = sweep[name]
             if not (sector.blocked and sector.range_m is not None):
                 continue
-            sc = self.cfg.lidar.sectors[name]
-            ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
-            obstacle, new = self.obstacles.add_hit(pos, ray, sector.range_m, now)
+            obstacle, _ = self._hit(name, sector.range_m, s, now)
             ids.add(obstacle.id)
             if name == "head":
                 self._head_obstacle = obstacle.id
-            if new or obstacle.id not in self._told_obstacles:  # mapped before from passing returns: told now
-                self._told_obstacles.add(obstacle.id)
-                self.epoch += 1
-                self._untold.append(("obstacle", {"sector": name, "range_m": round(sector.range_m, 2),
-                                                  "epoch": self.epoch, **obstacle.as_dict()}))
+            self._tell_obstacle(obstacle, name, sector.range_m)  # mapped before from passing returns: told now
         return ids
+
+    def _hit(self, name: str, range_m: float, s: VehicleState, now: float) -> tuple[Any, bool]:
+        """Sector ``name``'s return, from the pose in ``s``, into the map: (obstacle, new)."""
+        sc = self.cfg.lidar.sectors[name]
+        ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
+        return self.obstacles.add_hit((s.e_m, s.n_m, s.alt_rel_m), ray, range_m, now)
+
+    def _tell_obstacle(self, obstacle: Any, sector: str, range_m: float, **why: Any) -> None:
+        """The first sighting that may steer names the obstacle (an "obstacle" event, once) and opens an epoch."""
+        if obstacle.id in self._told_obstacles:
+            return
+        self._told_obstacles.add(obstacle.id)
+        self.epoch += 1
+        self._untold.append(("obstacle", {"sector": sector, **why, "range_m": round(range_m, 2), "epoch": self.epoch,
+                                          **obstacle.as_dict()}))
 
     def _map_returns(self, s: VehicleState, now: float) -> None:
         """Every return the horizontal beams hold for two ticks feeds the map (at the tick's rate, as
@@ -513,7 +519,6 @@ class DecisionTask:
         if not self._flying(s):
             self._returns = returns
             return
-        pos = (s.e_m, s.n_m, s.alt_rel_m)
         for name in HORIZONTAL_SECTORS:
             sector = sweep[name]
             if not sector.valid or sector.ground or sector.range_m is None or not math.isfinite(sector.range_m):
@@ -522,9 +527,7 @@ class DecisionTask:
             before = self._returns.get(name)
             if before is None or abs(before - sector.range_m) > MAP_PERSIST_M:
                 continue
-            sc = self.cfg.lidar.sectors[name]
-            ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
-            obstacle, new = self.obstacles.add_hit(pos, ray, sector.range_m, now)
+            obstacle, new = self._hit(name, sector.range_m, s, now)
             if new:
                 self._mapped_by[obstacle.id] = name
                 self.events.emit("obstacle_mapped", sector=name, range_m=round(sector.range_m, 2), **obstacle.as_dict())
@@ -626,12 +629,8 @@ class DecisionTask:
                 sweep = self.reader.sweep
                 blocked = {**sweep.blocked, "head": True}
                 self._head_obstacle = o.id
-                if o.id not in self._told_obstacles:  # told now, so the head's sighting of it is no new epoch
-                    self._told_obstacles.add(o.id)
-                    self.epoch += 1
-                    self._untold.append(("obstacle", {"sector": self._mapped_by.get(o.id, "track"), "trigger": "track",
-                                                      "range_m": round(along - o.radius_m, 2), "epoch": self.epoch,
-                                                      **o.as_dict()}))
+                # Told now, so the head's sighting of it later opens no new epoch under this flow.
+                self._tell_obstacle(o, self._mapped_by.get(o.id, "track"), along - o.radius_m, trigger="track")
                 self._start_flow(self.table.decide(blocked), {o.id}, sweep, s, trigger="track",
                                  obstacle=o.id, along_m=round(along - o.radius_m, 1))
                 self._tell()
@@ -909,19 +908,12 @@ class DecisionTask:
         return same[0] if same else 1
 
     async def _back_on_route(self, seq: int) -> bool:
-        """AUTO at ``seq`` on a verified mission: the one on board, else the plan in force uploaded again
-        (a reroute cut off by the climb may have left a half-written one). After ``RESUME_TRIES`` failed
-        uploads the aircraft goes home (RTL), told to the ground station: never left circling in GUIDED."""
-        if self.vehicle.mission_on_vehicle_verified:
-            await self.mission.resume_auto(seq)
+        """AUTO at ``seq`` on a verified mission (the mission owner uploads the plan in force again if a
+        reroute cut off by the climb left a half-written one). After ``RESUME_TRIES`` failed uploads the
+        aircraft goes home (RTL), told to the ground station: never left circling in GUIDED."""
+        if await self.mission.resume_auto_verified(seq):
+            self._resume_failures = 0
             return True
-        if self.plan is not None:
-            plan = replace(self.plan, epoch=self.epoch)
-            if await self.mission.activate(plan):
-                self._resume_failures = 0
-                await self.mission.resume_auto(seq)
-                self.events.emit("route_restored", source=plan.source, epoch=plan.epoch, resume_seq=seq)
-                return True
         self._resume_failures += 1
         if self._resume_failures < RESUME_TRIES:
             return False  # the next tick tries again

@@ -34,9 +34,11 @@ from pathguard.planning.worker import PlannerWorker
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
+from pathguard.service.flight_record import TlogTap, TlogWriter
 from pathguard.service.flight_state import WAKE_ON as PERSIST_NOW
 from pathguard.service.flight_state import FlightStateStore
 from pathguard.service.narration import Narrator
+from pathguard.service.timeline_recorder import TimelineRecorder
 
 log = get_logger("daemon")
 
@@ -99,7 +101,8 @@ class Daemon:
                  url: str | None = None, reading_clock: Callable[[], float] = time.monotonic,
                  speedup: float = 1.0, autostart: bool = True, status: Callable[[str], None] | None = None,
                  prepare: Callable[[Vehicle], Awaitable[None]] | None = None,
-                 state_path: str | Path | None = None, timeline: Any = None) -> None:
+                 state_path: str | Path | None = None, timeline: TimelineRecorder | None = None,
+                 tlog: TlogWriter | None = None) -> None:
         self.cfg = cfg
         self.targets = targets
         self.driver = driver
@@ -112,7 +115,8 @@ class Daemon:
         self.prepare = prepare  # runs once the autopilot is ready, before the mission (e.g. a scenario's aircraft)
         # Where the flight's state is kept for a restart in flight (None: not kept, as in `pathguard sim`).
         self.state_store = FlightStateStore(state_path) if state_path is not None else None
-        self.timeline = timeline  # a TimelineRecorder sampling the flight for its review (None: not kept)
+        self.timeline = timeline  # samples the flight for its review (None: not kept)
+        self.tlog = tlog  # the link's MAVLink traffic, for the flight record (None: not kept)
         self.vehicle: Vehicle | None = None
         self.worker: PlannerWorker | None = None
         self.reader: SweepReader | None = None
@@ -155,6 +159,8 @@ class Daemon:
             self.vehicle = vehicle
             try:
                 await vehicle.connect()
+                if self.tlog is not None:
+                    vehicle.add_byte_tap(TlogTap(self.tlog))
                 self.events.emit("link_up", url=self.url, autopilot=vehicle.identity.autopilot,
                                  vehicle=vehicle.identity.vehicle, firmware=vehicle.identity.firmware)
                 self.status("waiting for position and home")

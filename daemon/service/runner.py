@@ -36,7 +36,7 @@ from pathguard.logs import configure_logging, flush_logs, get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
-from pathguard.service.flight_record import FlightRecord, TlogTap, TlogWriter, state_dir_from_env
+from pathguard.service.flight_record import FlightRecord, TlogWriter, state_dir_from_env
 from pathguard.service.flight_state import FILE_NAME as FLIGHT_STATE_FILE
 from pathguard.service.sd_notify import Notifier, watchdog_task
 from pathguard.service.timeline_recorder import TimelineRecorder
@@ -232,11 +232,8 @@ class Runner:
 
     # ------------------------------------------------------------------ start-up
     def _on_event(self, event: dict[str, Any]) -> None:
-        if event["kind"] == "link_up" and self.daemon is not None and self.daemon.vehicle is not None:
-            if self.tlog is not None:
-                self.daemon.vehicle.add_byte_tap(TlogTap(self.tlog))
-            if self.daemon.worker is not None:
-                self.worker_pid = self.daemon.worker.pid
+        if event["kind"] == "link_up" and self.daemon is not None and self.daemon.worker is not None:
+            self.worker_pid = self.daemon.worker.pid
 
     def _send_ready(self, what: str) -> None:
         self.ready_sent = True
@@ -310,7 +307,8 @@ class Runner:
                                     else None)
             self.daemon = Daemon(cfg, targets=self.targets, driver=driver, events=self.events, url=cfg.autopilot.url,
                                  autostart=cfg.service.start_mission, status=self.status,
-                                 state_path=state_dir / FLIGHT_STATE_FILE, timeline=self.timeline)
+                                 state_path=state_dir / FLIGHT_STATE_FILE, timeline=self.timeline,
+                                 tlog=self.tlog)
             self._daemon_task = loop.create_task(self.daemon.run(self.stop), name="daemon")
             ready = loop.create_task(self._readiness(), name="readiness")
             helpers = [ready,

@@ -33,7 +33,7 @@ from pathguard.logs import get_logger
 from pathguard.missions import load_mission
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
-from pathguard.service.flight_record import TIMELINE, TLOG, TlogTap, TlogWriter
+from pathguard.service.flight_record import TIMELINE, TLOG, TlogWriter
 from pathguard.service.lidar_factory import with_pose_telemetry
 from pathguard.service.timeline_recorder import TimelineRecorder
 from pathguard.sim.autopilot import SimAutopilot
@@ -145,11 +145,6 @@ class SimFlight:
             (self.out_dir / name).unlink(missing_ok=True)
         self.timeline = TimelineRecorder(self.out_dir / TIMELINE, pose=pose, true_clearance=self._true_clearance)
         self.tlog = TlogWriter(self.out_dir / TLOG)
-        self.events.listeners.append(self._on_event)
-
-    def _on_event(self, event: dict[str, Any]) -> None:
-        if event["kind"] == "link_up" and self.tlog is not None and self.daemon.vehicle is not None:
-            self.daemon.vehicle.add_byte_tap(TlogTap(self.tlog))
 
     def _true_clearance(self, e: float, n: float, alt: float) -> float | None:
         if not self.world.obstacles:
@@ -182,7 +177,7 @@ class SimFlight:
         self._open_record(self._truth_pose)
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
                              reading_clock=lambda: sim.sim_time_s, speedup=self.speedup, autostart=True,
-                             status=self._set_status, timeline=self.timeline)
+                             status=self._set_status, timeline=self.timeline, tlog=self.tlog)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample(), name="truth-sampler"),
                        asyncio.create_task(self._inject_faults(), name="faults")]
@@ -205,7 +200,7 @@ class SimFlight:
         self._open_record(None)  # the telemetry's position: no truth to read from an external autopilot
         self.daemon = Daemon(cfg, targets=scenario_targets(self.scenario), driver=self.lidar, events=self.events,
                              reading_clock=self.now_s, speedup=self.speedup, autostart=True, status=self._set_status,
-                             prepare=self._prepare_autopilot, timeline=self.timeline)
+                             prepare=self._prepare_autopilot, timeline=self.timeline, tlog=self.tlog)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
                        asyncio.create_task(self._inject_faults(), name="faults")]
