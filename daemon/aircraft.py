@@ -25,6 +25,8 @@ class Aircraft:
     airspeed_cruise_m_s: float = 10.0
     airspeed_min_m_s: float = 7.0
     airspeed_max_m_s: float = 16.0
+    navl1_period_s: float = 17.0  # NAVL1_PERIOD and NAVL1_DAMPING: how tightly AUTO tracks its legs
+    navl1_damping: float = 0.75
 
     def turn_radius_m(self, speed_m_s: float) -> float:
         return turn_radius_m(speed_m_s, self.bank_limit_deg)

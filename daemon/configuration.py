@@ -203,6 +203,17 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
+class AircraftConfig:
+    """The aircraft as `pathguard plan` predicts its flight; in flight the autopilot's own values are read."""
+
+    airspeed_m_s: float = field(default=10.0, metadata=meta("cruise airspeed (AIRSPEED_CRUISE)", min=1.0, max=100.0))
+    bank_limit_deg: float = field(default=45.0, metadata=meta("bank limit (ROLL_LIMIT_DEG)", min=5.0, max=85.0))
+    navl1_period_s: float = field(default=17.0, metadata=meta(
+        "L1 navigation period (NAVL1_PERIOD): with the airspeed, how wide AUTO turns", min=1.0, max=60.0))
+    navl1_damping: float = field(default=0.75, metadata=meta("L1 damping (NAVL1_DAMPING)", min=0.3, max=1.5))
+
+
+@dataclass(frozen=True)
 class LogConfig:
     level: Literal["debug", "info", "warning", "error"] = field(default="info", metadata=meta(
         "log level"))
@@ -239,6 +250,7 @@ class Config:
     lidar: LidarConfig = field(default_factory=LidarConfig)
     avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    aircraft: AircraftConfig = field(default_factory=AircraftConfig)
     log: LogConfig = field(default_factory=LogConfig)
     service: ServiceConfig = field(default_factory=ServiceConfig)
     source: str = field(default="<defaults>", metadata=meta("", internal=True))

@@ -1,14 +1,18 @@
 """`pathguard plan`: plan a mission file's tour and write the route picture and mission files.
 
 The tour runs over Home (point 0) and the TPs (points 1..n, in file order) and back to Home.
-``--json`` prints ``algorithms``: name -> ``length_m``, ``ms``, ``order`` (points, Home first) and
-``tp_order`` (0-based TP indices in visiting order). The mission files written follow the SGA's
-order (with ``all``) or the one algorithm's.
+``--json`` prints ``algorithms``: name -> ``length_m`` (the tour's polyline, the paper's Eq. 1; also as
+``euclidean_length_m``), ``predicted_flown_m`` and ``predicted_time_s`` (the tour flown by the
+``[aircraft]`` through ArduPlane's guidance, Home to Home: ``pathguard.planning.flown``), ``ms``,
+``order`` (points, Home first) and ``tp_order`` (0-based TP indices in visiting order); and
+``aircraft``, what the prediction flew. The mission files written follow the SGA's order (with
+``all``) or the one algorithm's.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import threading
 import time
@@ -17,6 +21,7 @@ from pathguard.commands import common
 from pathguard.errors import InputError, found_expected
 from pathguard.missions.files import load_mission, write_plan, write_waypoints
 from pathguard.planning import PlannedRoute, plan_route, sga_params_from_config
+from pathguard.planning.flown import FlyingModel, predict_flown
 
 HELP = "plan a mission file's tour and write the route picture and mission files"
 ORDER_ALL = ("random", "nn", "sga")  # the paper's Figure 5, left to right
@@ -73,6 +78,10 @@ def main(args: argparse.Namespace) -> int:
         routes[name] = _plan_with_progress(name, lambda name=name: plan_route(
             points, start=0, closed=True, algorithm=name, params=params, deadline_s=deadline_s, seed=seed))
 
+    flying = FlyingModel.of(cfg.aircraft)
+    accept = cfg.mission.acceptance_radius_m
+    predicted = {name: predict_flown(r.waypoints_xy, accept, flying) for name, r in routes.items()}
+
     out = common.out_dir(args)
     chosen = routes["sga" if "sga" in routes else names[0]]
     tp_order = [i - 1 for i in chosen.order[1:]]
@@ -81,22 +90,31 @@ def main(args: argparse.Namespace) -> int:
     write_waypoints(out / "mission.waypoints", optimized)
     from pathguard.planning.figure import draw_routes
 
-    draw_routes(out / "route.png", points, [routes[n] for n in names])
+    draw_routes(out / "route.png", points, [routes[n] for n in names], predicted=[predicted[n] for n in names])
     files = [str(out / f) for f in ("route.png", "mission.plan", "mission.waypoints")]
 
     if args.json:
         common.print_json({
             "mission": str(args.mission),
             "tps": len(mission.tps),
-            "algorithms": {name: {"length_m": round(r.length_m, 3), "ms": round(r.ms, 3), "order": r.order,
+            "aircraft": {**dataclasses.asdict(flying), "turn_radius_m": round(flying.turn_radius_m(), 1),
+                         "acceptance_radius_m": accept},
+            "algorithms": {name: {"length_m": round(r.length_m, 3), "euclidean_length_m": round(r.length_m, 3),
+                                  "predicted_flown_m": round(predicted[name].length_m, 1),
+                                  "predicted_time_s": round(predicted[name].time_s, 1),
+                                  "ms": round(r.ms, 3), "order": r.order,
                                   "tp_order": [i - 1 for i in r.order[1:]]}
                            for name, r in routes.items()},
             "written": chosen.algorithm,
             "files": files,
         })
     else:
-        common.say(f"{args.mission}: Home + {len(mission.tps)} TPs")
+        common.say(f"{args.mission}: Home + {len(mission.tps)} TPs; flown at {flying.airspeed_m_s:g} m/s, "
+                   f"{flying.bank_limit_deg:g} deg bank, NAVL1_PERIOD {flying.navl1_period_s:g} s "
+                   f"(turns of {flying.turn_radius_m():.0f} m)")
         for name, r in routes.items():
-            common.say(f"  {name:<7} length {r.length_m:10.1f} m   time {r.ms:9.2f} ms")
+            p = predicted[name]
+            common.say(f"  {name:<7} length {r.length_m:10.1f} m   predicted flight {p.length_m:8.0f} m "
+                       f"in {p.time_s:6.0f} s   time {r.ms:9.2f} ms")
         common.say(f"wrote {', '.join(files)} ({chosen.algorithm} order)")
     return 0

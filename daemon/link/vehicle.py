@@ -685,17 +685,21 @@ class Vehicle:
         return None
 
     async def read_aircraft(self) -> Aircraft:
-        """Bank limit and airspeeds from the autopilot (4.5+ names, else the older centi-unit ones);
+        """Bank limit, airspeeds and L1 tuning from the autopilot (4.5+ names, else the older centi-unit ones);
         what it does not answer keeps the value read before (or the default)."""
         a = self.aircraft
         bank = await self._param_either("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01)
         cruise = await self._param_either("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", 0.01)
         low = await self._param_either("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0)
         high = await self._param_either("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0)
+        period = await self.read_param("NAVL1_PERIOD", 0.6)
+        damping = await self.read_param("NAVL1_DAMPING", 0.6)
         self.aircraft = Aircraft(bank_limit_deg=bank if bank and 0 < bank < 90 else a.bank_limit_deg,
                                  airspeed_cruise_m_s=cruise if cruise and cruise > 0 else a.airspeed_cruise_m_s,
                                  airspeed_min_m_s=low if low and low > 0 else a.airspeed_min_m_s,
-                                 airspeed_max_m_s=high if high and high > 0 else a.airspeed_max_m_s)
+                                 airspeed_max_m_s=high if high and high > 0 else a.airspeed_max_m_s,
+                                 navl1_period_s=period if period and period > 0 else a.navl1_period_s,
+                                 navl1_damping=damping if damping and damping > 0 else a.navl1_damping)
         log.info("aircraft", **self.aircraft.__dict__)
         return self.aircraft
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pathguard.planning.flown import FlownPrediction
 from pathguard.planning.obstacles import Obstacle
 from pathguard.planning.route import PlannedRoute
 
@@ -14,8 +15,10 @@ NAMES = {"random": "Random", "nn": "Nearest Neighbour", "sga": "Genetic Algorith
 
 
 def draw_routes(path: str | Path, points_xy: np.ndarray, routes: Sequence[PlannedRoute],
-                obstacles: Sequence[Obstacle] = (), home: int = 0) -> None:
-    """Write a PNG with the routes side by side (ENU metres; ``home`` marked)."""
+                obstacles: Sequence[Obstacle] = (), home: int = 0,
+                predicted: Sequence[FlownPrediction | None] = ()) -> None:
+    """Write a PNG with the routes side by side (ENU metres; ``home`` marked), each with the track its
+    aircraft is predicted to fly (``predicted[i]`` for ``routes[i]``) when given."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only: no display on a companion computer
@@ -23,9 +26,14 @@ def draw_routes(path: str | Path, points_xy: np.ndarray, routes: Sequence[Planne
     from matplotlib.patches import Circle
 
     fig, axes = plt.subplots(1, len(routes), figsize=(4.5 * len(routes), 4.6), squeeze=False)
-    for ax, route, letter in zip(axes[0], routes, "abcdefgh", strict=False):
+    flown = list(predicted) + [None] * (len(routes) - len(predicted))
+    for ax, route, letter, pred in zip(axes[0], routes, "abcdefgh", flown, strict=False):
         wp = route.waypoints_xy
-        ax.plot(wp[:, 0], wp[:, 1], "-", color="tab:blue", lw=1.0)
+        ax.plot(wp[:, 0], wp[:, 1], "-", color="tab:blue", lw=1.0, label="tour")
+        if pred is not None:
+            ax.plot(pred.track_xy[:, 0], pred.track_xy[:, 1], "--", color="tab:green", lw=0.8,
+                    label=f"predicted flight {pred.length_m:.0f} m")
+            ax.legend(loc="upper right", fontsize=7)
         ax.plot(points_xy[:, 0], points_xy[:, 1], "o", color="black", ms=3)
         ax.plot(points_xy[home, 0], points_xy[home, 1], "s", color="tab:red", ms=7, label="Home")
         for o in obstacles:

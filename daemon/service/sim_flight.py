@@ -411,12 +411,42 @@ class SimFlight:
             "collisions": self.collisions,
             "flight_time_s": round(flight_time, 1),
             "distance_m": round(distance, 1),
+            **({"predicted": predicted} if (predicted := self._predicted(base)) else {}),
             "faults": self.faults,
             "speedup": self.speedup,
             "wall_time_s": round(time.monotonic() - self._wall0, 1),
             "autopilot": self.autopilot_url or "built-in",
             **({"autopilot_setup": self.autopilot_setup} if self.autopilot_url else {}),
         }
+
+    def _predicted(self, base: dict[str, Any]) -> dict[str, Any] | None:
+        """The initial plan's flight as predicted (``planning.flown``) against the flight, from the first TP
+        taken to the last: only for a flight that kept to that plan (no reroute, replan or resume)."""
+        d = self.daemon.decision
+        events = self.events
+        if d is None or d.initial_plan is None or events is None or base["reroutes"] or base["replans"] \
+                or events.of_kind("resume_route") or len(base["tps_visited"]) < 2:
+            return None
+        from pathguard.planning.flown import FlyingModel, predict_flown, predicted_m
+
+        plan = d.initial_plan
+        rows = [i for i, leg in enumerate(plan.legs) if leg.role not in ("takeoff", "return")]
+        tp_rows = [k for k, i in enumerate(rows) if plan.legs[i].role == "tp"]
+        xy = np.array([plan.legs[i].xy for i in rows], dtype=float)
+        aircraft = self.daemon.vehicle.aircraft
+        governed = self.daemon.speed.plan.target_m_s if self.daemon.speed is not None else None
+        model = FlyingModel.of(aircraft, governed)
+        prediction = predict_flown(xy, self.base_config.mission.acceptance_radius_m, model)
+        reached = events.of_kind("tp_reached")
+        t0, t1 = reached[0]["sim_t_s"], reached[-1]["sim_t_s"]
+        samples = np.array([(t, e, n) for t, e, n, *_ in self.samples]).reshape(-1, 3)
+        inside = samples[(samples[:, 0] >= t0) & (samples[:, 0] <= t1)]
+        flown = float(np.hypot(*np.diff(inside[:, 1:], axis=0).T).sum()) if len(inside) > 1 else 0.0
+        expected = predicted_m(prediction, tp_rows[0], tp_rows[-1])
+        return {"airspeed_m_s": model.airspeed_m_s, "turn_radius_m": round(model.turn_radius_m(), 1),
+                "tour_m": round(prediction.length_m, 1), "first_to_last_tp_m": round(expected, 1),
+                "flown_first_to_last_tp_m": round(flown, 1),
+                "difference_pct": round(100.0 * (flown - expected) / expected, 1) if expected > 0 else None}
 
     def _write_world(self) -> None:
         """The true obstacles, once they are placed (at an external autopilot's Home, known only in flight)."""

@@ -35,9 +35,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from pathguard.flight_model import Wind
 from pathguard.geodesy import LocalFrame
 from pathguard.logs import get_logger
-from pathguard.sim.flight import Wind
 from pathguard.sim.mission import GLOBAL_FRAMES, MissionItem
 from pathguard.sim.params import Params
 from pathguard.sim.scenario import VehicleSpec

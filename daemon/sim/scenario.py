@@ -17,9 +17,9 @@ from typing import Literal
 from pathguard import schema
 from pathguard.ardupilot import PlaneMode as _PlaneMode
 from pathguard.errors import ScenarioError
+from pathguard.flight_model import Wind
 from pathguard.geodesy import LocalFrame
 from pathguard.schema import meta
-from pathguard.sim.flight import Wind
 from pathguard.sim.world import Box, Cylinder, Obstacle, Sphere, World
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent.parent / "config" / "scenarios"

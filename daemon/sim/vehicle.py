@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from pathguard import flight_model as flight
 from pathguard.ardupilot import PlaneMode
+from pathguard.flight_model import AircraftState, Demand, Limits, Wind
 from pathguard.geodesy import LocalFrame
-from pathguard.sim import flight
-from pathguard.sim.flight import AircraftState, Demand, Limits, Wind
 from pathguard.sim.mission import (
     ABSOLUTE_ALT_FRAMES,
     DO_CHANGE_SPEED,

@@ -63,6 +63,11 @@ async def test_no_obstacle_flies_the_planned_route_unchanged(tmp_path):
     assert (0, 0) == (summary["reroutes"], summary["replans"])
     assert h.of_kind("plan")[0]["order"] == summary["tps_visited"]
     assert 1 == len(h.of_kind("upload"))
+    # What the planner predicts the aircraft flies, TP1 to TP3 (two 90-degree corners), is what it flew.
+    predicted = summary["predicted"]
+    assert 10.0 == predicted["airspeed_m_s"]
+    assert abs(predicted["difference_pct"]) <= 5.0
+    assert predicted["first_to_last_tp_m"] > 500.0
 
 
 @pytest.mark.parametrize(("name", "bits", "decision"), [("left_turn", "01001", "left"),

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from pathguard import flight_model as flight
+from pathguard.flight_model import AircraftState, Demand, Limits, Wind
 from pathguard.geodesy import LocalFrame
-from pathguard.sim import flight
 from pathguard.sim.autopilot import DEFAULT_HOME
-from pathguard.sim.flight import AircraftState, Demand, Limits, Wind
 from pathguard.sim.params import Params
 from pathguard.sim.vehicle import Mode, Vehicle
 

@@ -1,0 +1,109 @@
+"""What the aircraft will fly: a mission's waypoints flown through ArduPlane's guidance, predicted.
+
+ArduPlane does not fly the polyline of its waypoints: it tracks each leg with L1 guidance, turns
+no tighter than its bank limit and its L1 period allow, and takes a waypoint once within its
+acceptance radius or past the line through it square to the leg (``verify_nav_wp``). A sharp
+corner so becomes a loop. The prediction flies the waypoints through the same kinematic model
+and guidance as the built-in simulator (``pathguard.flight_model``) and reports the length and
+time of the track.
+
+``FlyingModel.turn_radius_m`` is the tightest circle that guidance holds: the bank limit's
+v^2 / (g tan bank), or half the L1 distance when that is wider (L1 steers onto a circle with
+a = v^2 / r only while L1 <= 2 r). The turn-aware planner plans on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pathguard import flight_model as fm
+from pathguard.aircraft import turn_radius_m
+
+DT_S = 0.1
+ALTITUDE_M = 50.0  # the model flies level; any height clear of the ground will do
+
+
+@dataclass(frozen=True)
+class FlyingModel:
+    """How the aircraft flies a mission: its cruise, bank limit and L1 tuning (ArduPlane's names)."""
+
+    airspeed_m_s: float = 10.0
+    bank_limit_deg: float = 45.0
+    navl1_period_s: float = 17.0
+    navl1_damping: float = 0.75
+
+    @classmethod
+    def of(cls, aircraft: object, airspeed_m_s: float | None = None) -> FlyingModel:
+        """From an ``Aircraft`` (read from the autopilot) or an ``[aircraft]`` config section."""
+        speed = airspeed_m_s or getattr(aircraft, "airspeed_cruise_m_s", None) or aircraft.airspeed_m_s  # type: ignore[attr-defined]
+        return cls(float(speed), aircraft.bank_limit_deg, aircraft.navl1_period_s,  # type: ignore[attr-defined]
+                   aircraft.navl1_damping)  # type: ignore[attr-defined]
+
+    def l1_m(self, speed_m_s: float | None = None) -> float:
+        return fm.l1_distance_m(self.airspeed_m_s if speed_m_s is None else speed_m_s,
+                                self.navl1_period_s, self.navl1_damping)
+
+    def turn_radius_m(self) -> float:
+        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg), 0.5 * self.l1_m())
+
+
+@dataclass(frozen=True, eq=False)
+class FlownPrediction:
+    length_m: float
+    time_s: float
+    track_xy: np.ndarray  # (k, 2) ENU metres, one row a second
+    taken_m: np.ndarray  # (n,) metres flown when each waypoint was taken (0 for the first; NaN if never)
+
+
+def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model: FlyingModel, *,
+                  start_heading_rad: float | None = None, wind_en: tuple[float, float] = (0.0, 0.0),
+                  dt_s: float = DT_S) -> FlownPrediction:
+    """Fly ``waypoints_xy`` from the first (heading ``start_heading_rad``, CCW from east; default: along
+    the first leg) to the last; ``accept_m`` per waypoint or one for all."""
+    wp = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
+    if len(wp) < 2:
+        return FlownPrediction(0.0, 0.0, wp.copy(), np.zeros(len(wp)))
+    accept = np.broadcast_to(np.asarray(accept_m, dtype=float), (len(wp),))
+    first = wp[1] - wp[0]
+    ccw = math.atan2(first[1], first[0]) if start_heading_rad is None else start_heading_rad
+    v = model.airspeed_m_s
+    heading = (math.pi / 2 - ccw) % (2 * math.pi)  # the model's heading is clockwise from north
+    st = fm.AircraftState(e_m=float(wp[0, 0]), n_m=float(wp[0, 1]), u_m=ALTITUDE_M, heading_rad=heading,
+                          airspeed_m_s=v, on_ground=False, ve_m_s=v * math.sin(heading) + wind_en[0],
+                          vn_m_s=v * math.cos(heading) + wind_en[1])
+    limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
+    demand_v = v
+    straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
+    max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100
+    prev, target = (float(wp[0, 0]), float(wp[0, 1])), 1
+    length = 0.0
+    taken = np.full(len(wp), np.nan)
+    taken[0] = 0.0
+    track = [(st.e_m, st.n_m)]
+    steps = 0
+    every = max(1, round(1.0 / dt_s))
+    while target < len(wp) and steps < max_steps:
+        goal = (float(wp[target, 0]), float(wp[target, 1]))
+        pos = (st.e_m, st.n_m)
+        l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
+        bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1)
+        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=demand_v), limits, wind_en, dt_s)
+        length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
+        steps += 1
+        if steps % every == 0:
+            track.append((st.e_m, st.n_m))
+        here = (st.e_m, st.n_m)
+        if math.hypot(goal[0] - here[0], goal[1] - here[1]) <= accept[target] or \
+                fm.passed_finish_line(here, prev, goal):
+            taken[target] = length
+            prev, target = goal, target + 1
+    track.append((st.e_m, st.n_m))
+    return FlownPrediction(length, steps * dt_s, np.array(track), taken)
+
+
+def predicted_m(prediction: FlownPrediction, first: int, last: int) -> float:
+    """Metres flown from taking waypoint ``first`` to taking ``last``."""
+    return float(prediction.taken_m[last] - prediction.taken_m[first])

@@ -1,0 +1,108 @@
+"""The flown-path prediction: ArduPlane's guidance flying a mission's waypoints, against the simulator."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pathguard.aircraft import turn_radius_m
+from pathguard.cli import main
+from pathguard.flight_model import AircraftState, Wind
+from pathguard.geodesy import LocalFrame
+from pathguard.planning.flown import FlyingModel, predict_flown, predicted_m
+from pathguard.sim.autopilot import DEFAULT_HOME
+from pathguard.sim.mission import NAV_WAYPOINT, MissionItem, home_item
+from pathguard.sim.params import Params
+from pathguard.sim.vehicle import Mode, Vehicle
+
+SITL_PLANE = FlyingModel(22.0, 65.0, 15.0, 0.75)  # ArduPlane SITL's plane.parm
+ACCEPT_M = 15.0
+
+
+def test_a_straight_line_is_flown_as_drawn():
+    wp = np.array([[0.0, 0.0], [300.0, 0.0], [600.0, 0.0]])
+    p = predict_flown(wp, ACCEPT_M, SITL_PLANE)
+    assert 600.0 - ACCEPT_M - 3.0 <= p.length_m <= 600.0
+    assert math.isclose(p.time_s * SITL_PLANE.airspeed_m_s, p.length_m, rel_tol=0.01)
+    assert np.isfinite(p.taken_m).all()
+
+
+@pytest.mark.parametrize("speed", [10.0, 22.0])
+def test_a_hairpin_costs_at_least_the_half_circle_the_turn_radius_allows(speed):
+    """Out 300 m and straight back: no aircraft turns round in less than a half circle of its radius."""
+    model = FlyingModel(speed, 65.0, 15.0, 0.75)
+    wp = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 0.0]])
+    p = predict_flown(wp, ACCEPT_M, model)
+    bank_radius = turn_radius_m(speed, 65.0)
+    assert p.length_m >= 2 * (300.0 - ACCEPT_M) + math.pi * bank_radius
+    assert p.length_m >= 2 * (300.0 - ACCEPT_M) + math.pi * 0.5 * model.turn_radius_m() - 1.0
+    # the faster aircraft's L1 turns wider than its bank limit would: the loop is the L1's
+    assert model.turn_radius_m() >= bank_radius
+
+
+def test_the_prediction_is_what_the_simulated_autopilot_flies():
+    """The built-in ArduPlane flies the same hairpin-rich mission in AUTO: the distance from the first to
+    the last waypoint taken agrees within 3 % (the prediction is the simulator's guidance, nothing else)."""
+    frame = LocalFrame(*DEFAULT_HOME)
+    rng = np.random.default_rng(3)
+    wp = np.vstack([[0.0, 0.0], np.array([0.0, 300.0]) + rng.uniform(-250.0, 250.0, size=(12, 2))])
+    params = Params()
+    for name, value in (("AIRSPEED_CRUISE", 22.0), ("AIRSPEED_MAX", 30.0), ("ROLL_LIMIT_DEG", 65.0),
+                        ("NAVL1_PERIOD", 15.0)):
+        params.set(name, value)
+    first = wp[1] - wp[0]
+    heading_cw = math.atan2(first[0], first[1])
+    v = Vehicle(frame, params, Wind(), math.degrees(heading_cw))
+    v.state = AircraftState(u_m=50.0, heading_rad=heading_cw, airspeed_m_s=22.0, on_ground=False,
+                            ve_m_s=22.0 * math.sin(heading_cw), vn_m_s=22.0 * math.cos(heading_cw))
+    items = [home_item(*DEFAULT_HOME)]
+    for k, (e, n) in enumerate(wp, start=1):
+        lat, lon, _ = frame.to_geodetic([e, n])
+        items.append(MissionItem(k, 6, NAV_WAYPOINT, 0, 1, 0.0, ACCEPT_M, 0.0, 0.0, round(float(lat) * 1e7),
+                                 round(float(lon) * 1e7), 50.0))
+    v.replace_mission(items)
+    v.armed = True
+    v.set_mode(Mode.AUTO)
+    taken: dict[int, float] = {}
+    flown, last = 0.0, (v.state.e_m, v.state.n_m)
+    for _ in range(200_000):
+        v.step(0.02, now_wall=0.0)
+        flown += math.hypot(v.state.e_m - last[0], v.state.n_m - last[1])
+        last = (v.state.e_m, v.state.n_m)
+        for event in v.events:
+            if event[0] == "reached":
+                taken.setdefault(event[1], flown)
+        v.events.clear()
+        if len(wp) in taken:
+            break
+    predicted = predict_flown(wp, ACCEPT_M, SITL_PLANE)
+    flown_between = taken[len(wp)] - taken[2]  # items 2 .. n: from the first TP taken to the last
+    expected = predicted_m(predicted, 1, len(wp) - 1)
+    assert expected > 1.2 * float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())  # hairpins: loops flown
+    assert flown_between == pytest.approx(expected, rel=0.03)
+
+
+def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys):
+    """`plan --json` gives each algorithm's Euclidean length, predicted flown length and time for the
+    configured aircraft; a faster aircraft is predicted to fly the same tour longer (wider turns)."""
+    mission = repo / "config" / "missions" / "figure6.plan"
+    fast = tmp_path / "fast.toml"
+    fast.write_text("[aircraft]\nairspeed_m_s = 22.0\nbank_limit_deg = 65.0\nnavl1_period_s = 15.0\n")
+    results = {}
+    for name, extra in (("paper", []), ("fast", ["--config", str(fast)])):
+        assert 0 == main(["plan", str(mission), "--algorithm", "all", "--seed", "1", "--out", str(tmp_path / name),
+                          "--json", *extra])
+        results[name] = json.loads(capsys.readouterr().out)
+    assert 22.0 == results["fast"]["aircraft"]["airspeed_m_s"]
+    for out in results.values():
+        for r in out["algorithms"].values():
+            assert r["euclidean_length_m"] == r["length_m"]
+            assert r["predicted_flown_m"] > 0.9 * r["euclidean_length_m"]
+            assert r["predicted_time_s"] == pytest.approx(r["predicted_flown_m"] / out["aircraft"]["airspeed_m_s"],
+                                                          rel=0.02)
+    paper, fast_sga = results["paper"]["algorithms"]["sga"], results["fast"]["algorithms"]["sga"]
+    assert paper["order"] == fast_sga["order"]
+    assert fast_sga["predicted_flown_m"] > paper["predicted_flown_m"]
