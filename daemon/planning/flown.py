@@ -9,7 +9,7 @@ time of the track.
 
 ``FlyingModel.turn_radius_m`` is the tightest circle that guidance holds: the bank limit's
 v^2 / (g tan bank), or half the L1 distance when that is wider (L1 steers onto a circle with
-a = v^2 / r only while L1 <= 2 r). The turn-aware planner plans on it.
+a = v^2 / r only while L1 <= 2 r); it also bounds how long the prediction may run.
 """
 
 from __future__ import annotations
@@ -42,12 +42,9 @@ class FlyingModel:
         return cls(float(speed), aircraft.bank_limit_deg, aircraft.navl1_period_s,  # type: ignore[attr-defined]
                    aircraft.navl1_damping)  # type: ignore[attr-defined]
 
-    def l1_m(self, speed_m_s: float | None = None) -> float:
-        return fm.l1_distance_m(self.airspeed_m_s if speed_m_s is None else speed_m_s,
-                                self.navl1_period_s, self.navl1_damping)
-
     def turn_radius_m(self) -> float:
-        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg), 0.5 * self.l1_m())
+        l1 = fm.l1_distance_m(self.airspeed_m_s, self.navl1_period_s, self.navl1_damping)
+        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg), 0.5 * l1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +72,6 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
                           airspeed_m_s=v, on_ground=False, ve_m_s=v * math.sin(heading) + wind_en[0],
                           vn_m_s=v * math.cos(heading) + wind_en[1])
     limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
-    demand_v = v
     straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
     max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100
     prev, target = (float(wp[0, 0]), float(wp[0, 1])), 1
@@ -90,7 +86,7 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         pos = (st.e_m, st.n_m)
         l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
         bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1)
-        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=demand_v), limits, wind_en, dt_s)
+        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=v), limits, wind_en, dt_s)
         length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
         steps += 1
         if steps % every == 0:
