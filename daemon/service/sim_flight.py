@@ -436,7 +436,7 @@ class SimFlight:
         aircraft = self.daemon.vehicle.aircraft
         governed = self.daemon.speed.plan.target_m_s if self.daemon.speed is not None else None
         model = FlyingModel.of(aircraft, governed)
-        prediction = predict_flown(xy, self.base_config.mission.acceptance_radius_m, model)
+        prediction = predict_flown(xy, self.daemon.cfg.mission.acceptance_radius_m, model)  # the scenario's, as flown
         reached = events.of_kind("tp_reached")
         t0, t1 = reached[0]["sim_t_s"], reached[-1]["sim_t_s"]
         samples = np.array([(t, e, n) for t, e, n, *_ in self.samples]).reshape(-1, 3)
