@@ -138,8 +138,9 @@ def _num(value: float | None, fmt: str) -> str:
 
 
 def status_line(daemon: Any, now_s: float | None, waiting: str = "") -> str:
-    """Time, mode by name, TPs, altitude, airspeed, the five sector ranges (blocked ones in capitals
-    and brackets), LIDAR rate and link state; before the flight, what the daemon waits for."""
+    """Time, mode by name, TPs, altitude, airspeed, the five sector ranges (blocked ones, now or since
+    the last line, in capitals and brackets), LIDAR rate and link state; before the flight, what the
+    daemon waits for."""
     head = f"t {_num(now_s, '7.1f')} s"
     d = daemon.decision if daemon is not None else None
     vehicle = daemon.vehicle if daemon is not None else None
@@ -147,13 +148,15 @@ def status_line(daemon: Any, now_s: float | None, waiting: str = "") -> str:
         return f"{head} | {waiting or 'starting'}..."
     s = vehicle.state
     sweep = daemon.reader.sweep
+    blocked = daemon.reader.blocked_recently()
     sectors = []
     for name in SECTOR_ORDER:
         if name not in sweep.sectors:
             continue
-        sec = sweep[name]
-        value = _num(sec.range_m, ".1f")
-        sectors.append(f"{name.upper()}[{value}]" if sec.blocked else f"{name} {value}")
+        if name in blocked:
+            sectors.append(f"{name.upper()}[{_num(blocked[name], '.1f')}]")
+        else:
+            sectors.append(f"{name} {_num(sweep[name].range_m, '.1f')}")
     lidar = f"{sweep.health.readings_per_s:.0f} Hz" if sweep.healthy else "UNHEALTHY"
     return (f"{head} | {s.mode} | TPs {len(d.visited)}/{len(d.tps_xy)} | alt {_num(s.alt_rel_m, '5.1f')} m | "
             f"as {_num(s.airspeed_m_s, '4.1f')} m/s | {' '.join(sectors)} | lidar {lidar} | "

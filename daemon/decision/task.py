@@ -155,6 +155,9 @@ class DecisionTask:
         self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
         self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
+        # Writes snapshot() at once (the daemon's flight-state store; None: not kept): before a
+        # reflex, so a restart an instant later knows the obstacle it turned for.
+        self.persist_now: Callable[[dict[str, Any]], Any] | None = None
         self._fingerprint = mission_fingerprint(self.tps_xy, self.labels)  # names this mission in the state
 
     @property
@@ -567,6 +570,8 @@ class DecisionTask:
 
     def _start_flow(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, **why: Any) -> None:
         self.epoch += 1
+        if self.persist_now is not None:
+            self.persist_now(self.snapshot())
         if self._flow is not None and not self._flow.done():
             self._tell()  # cancelling the older flow logs events of its own: what caused that comes first
         self._cancel_flow()

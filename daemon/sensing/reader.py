@@ -85,6 +85,7 @@ class SweepReader:
         self.log = get_logger("sensing.sweep")
         self._sweep = self._snapshot(None)
         self._bits_sweep = self._sweep  # the newest snapshot in which a bit or the health changed
+        self._blocked_seen: dict[str, float | None] = {}  # sector -> range, blocked since blocked_recently()
 
     # -- reading side ------------------------------------------------------------------
     @property
@@ -208,12 +209,24 @@ class SweepReader:
         if bits_or_health_changed and (sweep.bits != before.bits or sweep.healthy != before.healthy
                                        or sweep.health.unhealthy_sectors != self._prev_unhealthy):
             self._bits_sweep = sweep
+            for name, state in sweep.sectors.items():
+                if state.blocked:
+                    self._blocked_seen[name] = state.range_m
             if self._bits_changed is not None:
                 self._bits_changed.set()
                 self._bits_changed = None
         self._prev_unhealthy = sweep.health.unhealthy_sectors
         if self.on_update is not None:
             self.on_update(sweep)
+
+    def blocked_recently(self) -> dict[str, float | None]:
+        """Sectors blocked now or at any moment since the last call, with the range they were blocked
+        at (the newest): a display redrawn a few times a second still shows a block of a few ms."""
+        seen, self._blocked_seen = self._blocked_seen, {}
+        for name, state in self.sweep.sectors.items():
+            if state.blocked:
+                seen[name] = state.range_m
+        return seen
 
     async def changed(self, after_seq: int | None = None, *, bits_only: bool = False) -> Sweep:
         """The first snapshot newer than ``after_seq`` (default: the current one).

@@ -215,6 +215,7 @@ class Daemon:
                 self.events.listeners.append(lambda e: wake.set() if e["kind"] in PERSIST_NOW else None)
                 persisting = tg.create_task(self.state_store.keep(self.decision.snapshot, wake=wake),
                                             name="flight-state")
+                self.decision.persist_now = self.state_store.save_now
             self.ready.set()
             self.events.emit("ready", tps=len(tps_xy))
             deciding = tg.create_task(self.decision.run(), name="decision")

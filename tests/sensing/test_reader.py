@@ -56,6 +56,18 @@ def test_blocked_after_debounce_and_reported_in_table_order() -> None:
     assert 12.0 == reader.sweep["left"].range_m
 
 
+def test_a_block_that_cleared_is_still_reported_once_by_blocked_recently() -> None:
+    """A display redrawn at 4 Hz sees a head blocked for 10 ms: once, with the range it blocked at."""
+    reader, clock = make(clear_hysteresis_m=0.0)
+    feed(reader, clock, "head", [12.0, 12.0, 12.0])
+    feed(reader, clock, "head", [40.0, 40.0, 40.0])
+    assert "00000" == reader.sweep.bits
+    assert {"head": 12.0} == reader.blocked_recently()
+    assert {} == reader.blocked_recently()
+    feed(reader, clock, "left", [8.0, 8.0, 8.0])
+    assert {"left": 8.0} == reader.blocked_recently() == reader.blocked_recently()  # still blocked: still shown
+
+
 def test_snapshot_is_immutable_and_replaced() -> None:
     """A Sweep held by the decision task does not change when new readings arrive."""
     reader, clock = make()

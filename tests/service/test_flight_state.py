@@ -21,6 +21,19 @@ def test_save_replaces_the_file_whole_and_load_reads_it_back(tmp_path: Path) -> 
     assert store.save({"epoch": 4, "visited": [0, 2, 1]}) and 2 == store.writes  # unchanged: not written
 
 
+def test_save_now_is_not_overwritten_by_an_older_snapshot_and_is_fsynced_after(tmp_path: Path) -> None:
+    """The thread's snapshot made before a reflex's save_now lands after it: the newer one stays;
+    the thread's next write of the same state is still made (fsynced), not skipped as unchanged."""
+    store = FlightStateStore(tmp_path / "flight_state.json")
+    older = store.take()  # the thread's snapshot, made before the obstacle
+    assert store.save_now({"epoch": 5, "obstacles": [1]})
+    assert store.save({"epoch": 4, "obstacles": []}, older)
+    assert {"epoch": 5, "obstacles": [1]} == FlightStateStore(store.path).load()
+    assert 1 == store.writes
+    assert store.save({"epoch": 5, "obstacles": [1]}, store.take()) and 2 == store.writes
+    assert [store.path] == list(tmp_path.iterdir())
+
+
 def test_an_unreadable_state_is_reported_and_treated_as_none(tmp_path: Path) -> None:
     path = tmp_path / "flight_state.json"
     path.write_text('{"epoch": 3, "visited": [0,')

@@ -143,8 +143,11 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
             t = sim.truth
             return t.e_m, t.n_m, t.alt_rel_m, t.armed
 
-        def in_cruise():  # past the first waypoints after the takeoff, in AUTO at cruise height
-            return lambda: (t := sim.truth).alt_rel_m > 40.0 and t.mode == 10 and t.mission_current >= 3
+        def in_cruise():
+            # In AUTO near cruise height, flying back over Home after the takeoff: a restart takes 1-2 s of wall
+            # time, 50-100 m at this speedup, so the kill lands where that gap cannot carry the aircraft up to
+            # the tower unwatched (on the leg to TP1 it is within that of it; at speedup 1 it would be 10-20 m).
+            return lambda: (t := sim.truth).alt_rel_m > 40.0 and t.mode == 10 and t.mission_current == 2
 
         def reflex_sent():  # the reroute's reposition is on the wire: a GUIDED detour, its upload next
             before = sim.received["COMMAND_INT"]
@@ -165,6 +168,8 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
     # on from where the aircraft is. The upload kill: the half-written mission is not ours.
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
+    # Killed the instant the reflex was on the wire: the obstacle it turned for was on disk before it.
+    assert adopted[1]["obstacles"] >= 1, adopted
     assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
 
 
@@ -242,9 +247,11 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
                   in state_file.read_text(), 5.0, "the failsafe in the persisted state", first)
             first.proc.send_signal(signal.SIGKILL)
             first.wait(10)
+            killed_t = sim.truth.sim_time_s
             second = start_run(tmp_path, config, link_url(port), None)
             runs.append(second)
-            time.sleep(2.5)  # 25 s simulated with the sensor still quiet
+            # 25 s simulated with the sensor still quiet (on the simulator's clock: a loaded machine slows it).
+            _wait(lambda: sim.truth.sim_time_s > killed_t + 25.0, 30.0, "25 simulated seconds", second)
             alts_quiet, alt_quiet = waypoint_alts(), sim.truth.alt_rel_m
             emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
             emulator.start()
