@@ -40,7 +40,7 @@ def test_turn_radius_is_fitted_from_the_flown_circle():
 async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(sitl_binary):
     """The same scenario on both simulators has the same outcome, and each flight's turn radius,
     climb rate, takeoff distance and upload time per item are measured."""
-    builtin = await fly("no_obstacle", 10.0, None)
+    builtin = await fly("no_obstacle", 25.0, None)  # the built-in simulator keeps 25x
     sitl = await fly("no_obstacle", 10.0, str(sitl_binary))
     row = compare("no_obstacle", builtin, sitl)
     assert row["targets_met"]["same_outcome"], row

@@ -47,12 +47,16 @@ def moved_home_scenario(repo: Path, tmp_path: Path) -> Path:
     return path
 
 
-def fly(out: Path, *extra: str, timeout_s: float = 150.0) -> dict:
-    run = subprocess.run([*PATHGUARD, "sim", "--scenario", "figure6", "--out", str(out), "--json", *extra],
-                         capture_output=True, text=True, timeout=timeout_s)
-    (out / "stderr.log").write_text(run.stderr)
-    assert run.returncode in (0, 1), run.stderr[-2000:]
-    return json.loads(run.stdout)
+def start_flight(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([*PATHGUARD, "sim", "--scenario", "figure6", "--out", str(out), "--json", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def flight_summary(run: subprocess.Popen, out: Path, timeout_s: float = 150.0) -> dict:
+    stdout, stderr = run.communicate(timeout=timeout_s)
+    (out / "stderr.log").write_text(stderr)
+    assert run.returncode in (0, 1), stderr[-2000:]
+    return json.loads(stdout)
 
 
 def events(out: Path, kind: str) -> list[dict]:
@@ -62,17 +66,24 @@ def events(out: Path, kind: str) -> list[dict]:
 
 def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     """Against `pathguard sim-vehicle` in its own process (Home elsewhere), figure6 flies as `pathguard sim` does."""
-    builtin = fly(tmp_path / "builtin", "--speedup", str(SPEEDUP))
     port = free_udp_port()
     scenario = moved_home_scenario(repo, tmp_path)
+    # The two flights side by side (each mostly waits on its simulated clock).
     with (tmp_path / "sim_vehicle.log").open("w") as log:
         vehicle = subprocess.Popen([*PATHGUARD, "sim-vehicle", "--mavlink", f"udpout:127.0.0.1:{port}",
                                     "--speedup", str(SPEEDUP), "--scenario", str(scenario)],
                                    stdout=log, stderr=subprocess.STDOUT)
+        runs = []
         try:
-            external = fly(tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
-                           "--speedup", str(SPEEDUP))
+            runs.append(start_flight(tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
+                                     "--speedup", str(SPEEDUP)))
+            runs.append(start_flight(tmp_path / "builtin", "--speedup", str(SPEEDUP)))
+            external = flight_summary(runs[0], tmp_path / "external")
+            builtin = flight_summary(runs[1], tmp_path / "builtin")
         finally:
+            for run in runs:
+                if run.poll() is None:
+                    run.kill()
             vehicle.terminate()
             vehicle.wait(10)
     ext, base = tmp_path / "external", tmp_path / "builtin"
