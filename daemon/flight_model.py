@@ -140,8 +140,8 @@ def l1_distance_m(groundspeed_m_s: float, period_s: float, damping: float) -> fl
     return max(5.0, damping * period_s * max(groundspeed_m_s, 1.0) / math.pi)
 
 
-def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: float) -> float:
-    """Bank for the L1 lateral acceleration a = 2V²/L1·sin(η) that steers onto ``carrot``."""
+def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: float, damping: float = 0.75) -> float:
+    """Bank for AP_L1_Control's lateral acceleration a = 4ζ²·V²/L1·sin(η) that steers onto ``carrot``."""
     ve, vn = state.ve_m_s, state.vn_m_s
     v = math.hypot(ve, vn)
     if v < 0.5:
@@ -152,7 +152,7 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
     # Signed angle from the velocity to the carrot, positive clockwise (turn right).
     eta = math.atan2(ve * dn - vn * de, ve * de + vn * dn) * -1.0
     eta = max(-math.pi / 2, min(math.pi / 2, eta))
-    accel = 2.0 * v * v / l1_m * math.sin(eta)
+    accel = 4.0 * damping * damping * v * v / l1_m * math.sin(eta)
     return math.atan(accel / G_M_S2)
 
 

@@ -7,9 +7,8 @@ corner so becomes a loop. The prediction flies the waypoints through the same ki
 and guidance as the built-in simulator (``pathguard.flight_model``) and reports the length and
 time of the track.
 
-``FlyingModel.turn_radius_m`` is the tightest circle that guidance holds: the bank limit's
-v^2 / (g tan bank), or half the L1 distance when that is wider (L1 steers onto a circle with
-a = v^2 / r only while L1 <= 2 r); it also bounds how long the prediction may run.
+``FlyingModel.turn_radius_m`` is the tightest circle that guidance flies: the bank limit's
+v^2 / (g tan bank), or the L1's T v / (4 pi zeta) when that is wider (``pathguard.aircraft``).
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathguard import flight_model as fm
-from pathguard.aircraft import turn_radius_m
+from pathguard.aircraft import l1_turn_radius_m, turn_radius_m
 
 DT_S = 0.1
 ALTITUDE_M = 50.0  # the model flies level; any height clear of the ground will do
@@ -43,8 +42,8 @@ class FlyingModel:
                    aircraft.navl1_damping)  # type: ignore[attr-defined]
 
     def turn_radius_m(self) -> float:
-        l1 = fm.l1_distance_m(self.airspeed_m_s, self.navl1_period_s, self.navl1_damping)
-        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg), 0.5 * l1)
+        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg),
+                   l1_turn_radius_m(self.airspeed_m_s, self.navl1_period_s, self.navl1_damping))
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,7 +84,7 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         goal = (float(wp[target, 0]), float(wp[target, 1]))
         pos = (st.e_m, st.n_m)
         l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
-        bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1)
+        bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1, model.navl1_damping)
         fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=v), limits, wind_en, dt_s)
         length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
         steps += 1

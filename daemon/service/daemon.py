@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from pathguard.aircraft import avoid_distance_m
+from pathguard.aircraft import Aircraft
 from pathguard.configuration import Config
 from pathguard.decision.speed_governor import SpeedGovernor
 from pathguard.decision.task import DecisionTask
@@ -132,14 +132,14 @@ class Daemon:
         return Attitude(s.alt_rel_m, s.pitch_deg, s.roll_deg)
 
     def _avoid_distance(self, speed_m_s: float | None = None) -> float | None:
-        """Metres ahead a turn needs now (groundspeed, the autopilot's bank limit) to pass by the safety radius."""
+        """Metres ahead a turn needs now (groundspeed; the autopilot's bank limit and L1) to pass the safety radius."""
         if speed_m_s is None:
             s = self.vehicle.state if self.vehicle else None
             if s is None or not math.isfinite(s.groundspeed_m_s):
                 return None
             speed_m_s = s.groundspeed_m_s
-        bank = self.vehicle.aircraft.bank_limit_deg if self.vehicle else 45.0
-        return avoid_distance_m(speed_m_s, bank, self.cfg.avoidance.safety_radius_m)
+        aircraft = self.vehicle.aircraft if self.vehicle else Aircraft()
+        return aircraft.avoid_distance_m(speed_m_s, self.cfg.avoidance.safety_radius_m)
 
     def _airspeed(self) -> float | None:
         s = self.vehicle.state if self.vehicle else None

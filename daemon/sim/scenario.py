@@ -123,6 +123,9 @@ class VehicleSpec:
     loiter_radius_m: float = field(default=40.0, metadata=meta("WP_LOITER_RAD (negative: counter-clockwise)",
                                                                min=-1000.0, max=1000.0))
     wp_radius_m: float = field(default=15.0, metadata=meta("WP_RADIUS", min=1.0, max=500.0))
+    navl1_period_s: float = field(default=15.0, metadata=meta(
+        "NAVL1_PERIOD (SITL's plane.parm: 15; ArduPlane's own default: 17): with the speed, how tight AUTO "
+        "and GUIDED turn", min=1.0, max=60.0))
     params: dict[str, float] = field(default_factory=dict, metadata=meta(
         "further ArduPlane parameters by name, e.g. { FS_GCS_ENABL = 1, STICK_MIXING = 0 }"))
     # The airframe at full throttle: ArduPlane's NAV_TAKEOFF runs at full throttle, past AIRSPEED_MAX and
@@ -148,7 +151,8 @@ class VehicleSpec:
         return {"AIRSPEED_CRUISE": self.cruise_m_s, "AIRSPEED_MIN": self.airspeed_min_m_s,
                 "AIRSPEED_MAX": self.airspeed_max_m_s, "ROLL_LIMIT_DEG": self.bank_limit_deg,
                 "TECS_CLMB_MAX": self.climb_max_m_s, "TECS_SINK_MAX": self.sink_max_m_s,
-                "WP_LOITER_RAD": self.loiter_radius_m, "WP_RADIUS": self.wp_radius_m, **self.params}
+                "WP_LOITER_RAD": self.loiter_radius_m, "WP_RADIUS": self.wp_radius_m,
+                "NAVL1_PERIOD": self.navl1_period_s, **self.params}
 
 
 @dataclass(frozen=True)

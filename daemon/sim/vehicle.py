@@ -374,10 +374,10 @@ class Vehicle:
             return 0.0, min(self.takeoff_climb_m_s, st.airspeed_m_s * math.sin(pitch_max))
         if target.kind in ("wp", "land"):
             carrot = flight.track_carrot(pos, target.prev_en, target.target_en, l1)
-            bank = flight.bank_to_carrot(st, carrot, l1)
+            bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
         elif target.kind == "loiter":
             carrot = flight.loiter_carrot(pos, target.target_en, target.radius_m, target.clockwise, l1)
-            bank = flight.bank_to_carrot(st, carrot, l1)
+            bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
             self._track_loiter_angle(target, dt)
         else:
             bank = 0.0

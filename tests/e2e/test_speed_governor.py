@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 from dataclasses import replace
 
-from pathguard.aircraft import avoid_distance_m, max_speed_for_range
+from pathguard.aircraft import Aircraft
 from pathguard.sim.scenario import load_scenario
 from pathguard.testing import SimHarness
 
@@ -25,9 +25,11 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
         assert await h.finished(timeout=150)
         summary = h.write_report()
         plan = h.of_kind("speed_plan")[0]
-        expected = max_speed_for_range(0.95 * 40.0, 45.0, 15.0)
+        aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0,
+                            navl1_period_s=scenario.vehicle.navl1_period_s)
+        expected = aircraft.max_speed_for_range(0.95 * 40.0, 15.0)
         assert int(expected * 10) / 10 == plan["target_m_s"]
-        assert avoid_distance_m(18.0, 45.0, 15.0) > 40.0
+        assert aircraft.avoid_distance_m(18.0, 15.0) > 40.0
         modes = [e["mode"] for e in h.of_kind("speed_limit")]
         assert "AUTO" == modes[0] and "GUIDED" in modes  # again after the reflex's mode change
         await h.wait_for("speed_restored", timeout=10)

@@ -59,3 +59,40 @@ def test_max_speed_for_a_sensor_range_is_the_inverse():
     assert 40.0 == pytest.approx(avoid_distance_m(v, 45.0, 10.0), abs=0.01)
     assert avoid_distance_m(v + 1.0, 45.0, 10.0) > 40.0
     assert 0.0 == max_speed_for_range(1.0, 45.0, 10.0)
+
+
+def test_the_l1_guidance_widens_the_turn_of_a_fast_aircraft():
+    """AP_L1_Control asks at most 4 zeta^2 v^2 / L1 (L1 = zeta T v / pi): at 22 m/s with SITL's NAVL1_PERIOD 15
+    that is a 35 m circle, wider than the 65-degree bank limit's 23 m; a slow aircraft's bank limit rules."""
+    from pathguard.aircraft import Aircraft, l1_turn_radius_m
+
+    l1 = 0.75 * 15.0 * 22.0 / math.pi
+    assert 22.0 ** 2 / (4 * 0.75 ** 2 * 22.0 ** 2 / l1) == pytest.approx(l1_turn_radius_m(22.0, 15.0, 0.75))
+    sitl = Aircraft(bank_limit_deg=65.0, airspeed_cruise_m_s=22.0, navl1_period_s=15.0)
+    assert 35.0 == pytest.approx(sitl.turn_radius_m(22.0), abs=0.1)
+    slow = Aircraft(bank_limit_deg=20.0, navl1_period_s=5.0)
+    assert turn_radius_m(10.0, 20.0) == slow.turn_radius_m(10.0)
+    # the wider turn needs more room ahead, so a sensor allows less speed than the bank limit alone says
+    assert sitl.avoid_distance_m(22.0, 15.0) > avoid_distance_m(22.0, 65.0, 15.0) + 5.0
+    assert sitl.max_speed_for_range(38.0, 15.0) < max_speed_for_range(38.0, 65.0, 15.0)
+    assert 38.0 == pytest.approx(sitl.avoid_distance_m(sitl.max_speed_for_range(38.0, 15.0), 15.0), abs=0.01)
+
+
+def test_the_simulated_guidance_flies_the_l1_circle():
+    """The built-in simulator's L1 steering, a carrot always 90 degrees off, settles on T v / (4 pi zeta)."""
+    from pathguard.aircraft import l1_turn_radius_m
+    from pathguard.flight_model import AircraftState, Demand, Limits, bank_to_carrot, l1_distance_m, step
+
+    st = AircraftState(u_m=100.0, airspeed_m_s=22.0, on_ground=False, vn_m_s=22.0)
+    limits = Limits(math.radians(65.0), 3.0, 4.0, 10.0, 30.0)
+    l1 = l1_distance_m(22.0, 15.0, 0.75)
+    pts = []
+    for k in range(3000):
+        # the carrot square to the right of the velocity: eta = 90 degrees, the largest demand
+        carrot = (st.e_m + st.vn_m_s, st.n_m - st.ve_m_s)
+        step(st, Demand(bank_to_carrot(st, carrot, l1, 0.75), 0.0, 22.0), limits, (0.0, 0.0), 0.02)
+        if k > 1000:
+            pts.append((st.e_m, st.n_m))
+    p = np.array(pts)
+    radius = float(np.mean(np.hypot(*(p - p.mean(axis=0)).T)))
+    assert l1_turn_radius_m(22.0, 15.0, 0.75) == pytest.approx(radius, rel=0.01)

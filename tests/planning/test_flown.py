@@ -81,7 +81,7 @@ def test_the_prediction_is_what_the_simulated_autopilot_flies():
     predicted = predict_flown(wp, ACCEPT_M, SITL_PLANE)
     flown_between = taken[len(wp)] - taken[2]  # items 2 .. n: from the first TP taken to the last
     expected = predicted_m(predicted, 1, len(wp) - 1)
-    assert expected > 1.2 * float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())  # hairpins: loops flown
+    assert expected > 1.15 * float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())  # hairpins: loops flown
     assert flown_between == pytest.approx(expected, rel=0.03)
 
 
