@@ -204,12 +204,16 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class AircraftConfig:
-    """The aircraft as `pathguard plan` predicts its flight; in flight the autopilot's own values are read."""
+    """The aircraft as `pathguard plan` predicts its flight and `pathguard check-config` sizes its speed for the
+    sensor; in flight the autopilot's own values are read."""
 
     airspeed_m_s: float = field(default=10.0, metadata=meta("cruise airspeed (AIRSPEED_CRUISE)", min=1.0, max=100.0))
+    airspeed_min_m_s: float = field(default=7.0, metadata=meta(
+        "minimum airspeed (AIRSPEED_MIN): the slowest pathguard would fly for its sensor", min=1.0, max=100.0))
     bank_limit_deg: float = field(default=45.0, metadata=meta("bank limit (ROLL_LIMIT_DEG)", min=5.0, max=85.0))
-    navl1_period_s: float = field(default=17.0, metadata=meta(
-        "L1 navigation period (NAVL1_PERIOD): with the airspeed, how wide AUTO turns", min=1.0, max=60.0))
+    navl1_period_s: float = field(default=15.0, metadata=meta(
+        "L1 navigation period (NAVL1_PERIOD; SITL's plane.parm 15, ArduPlane's own default 17): with the airspeed, "
+        "how wide AUTO and GUIDED turn", min=1.0, max=60.0))
     navl1_damping: float = field(default=0.75, metadata=meta("L1 damping (NAVL1_DAMPING)", min=0.3, max=1.5))
 
 

@@ -48,6 +48,23 @@ def test_check_config_json(repo):
     assert 500.0 == doc["lidar"]["rate_hz"]
 
 
+def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
+    """The paper's 10 m/s aircraft is safe with a 40 m LIDAR; SITL's 22 m/s plane is not even at its minimum."""
+    out = run_cli("check-config", "--json")
+    plan = json.loads(out.stdout)["speed_plan"]
+    assert (None, True) == (plan["target_m_s"], plan["protected"])
+    fast = tmp_path / "fast.toml"
+    fast.write_text("[aircraft]\nairspeed_m_s = 22.0\nairspeed_min_m_s = 10.0\nbank_limit_deg = 65.0\n"
+                    "navl1_period_s = 15.0\n")
+    text = run_cli("check-config", str(fast)).stdout
+    assert ("at 22 m/s with 65 deg bank and NAVL1_PERIOD 15 s (turns of 35 m) a head-on obstacle needs 67 m to "
+            "pass by 15 m; the sensor gives 38 m: even the aircraft's minimum 10 m/s needs 41 m; flying at it") in text
+    roomy = tmp_path / "roomy.toml"
+    roomy.write_text(fast.read_text() + "[lidar]\nmax_range_m = 55.0\n")
+    plan = json.loads(run_cli("check-config", "--json", str(roomy)).stdout)["speed_plan"]
+    assert plan["protected"] and 10.0 < plan["target_m_s"] < 22.0
+
+
 def test_check_config_error_exits_2_with_message(tmp_path):
     """A bad config exits 2 and the error names file and key, with no traceback."""
     path = tmp_path / "bad.toml"
