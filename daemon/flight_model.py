@@ -86,9 +86,17 @@ class Wind:
         return self.mean[0] + self._gust[0], self.mean[1] + self._gust[1]
 
 
+def eas2tas(alt_amsl_m: float) -> float:
+    """True over equivalent airspeed in the ISA troposphere: ArduPlane holds equivalent airspeed (AIRSPEED_CRUISE),
+    so at SITL's 640 m it flies ~3 % faster than that through the air."""
+    temperature = 288.15 - 0.0065 * max(-500.0, min(alt_amsl_m, 11000.0))
+    return 1.0 / math.sqrt((temperature / 288.15) ** 4.2559)
+
+
 def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[float, float],
-         dt: float) -> None:
-    """Advance ``state`` by ``dt`` seconds towards ``demand``."""
+         dt: float, tas_ratio: float = 1.0) -> None:
+    """Advance ``state`` by ``dt`` seconds towards ``demand``; ``airspeed_m_s`` is equivalent airspeed, flown
+    at ``tas_ratio`` times that through the air (``eas2tas``)."""
     if state.on_ground:
         _step_ground(state, demand, limits, dt)
         return
@@ -105,7 +113,7 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     climb_cmd = max(-limits.sink_m_s, min(limits.climb_m_s, demand.climb_m_s))
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)
 
-    v = max(state.airspeed_m_s, 0.1)
+    v = max(state.airspeed_m_s, 0.1) * tas_ratio
     state.heading_rad = (state.heading_rad + G_M_S2 * math.tan(state.roll_rad) / v * dt) % (2 * math.pi)
     v_h = math.sqrt(max(0.0, v * v - state.climb_m_s**2))
     state.ve_m_s = v_h * math.sin(state.heading_rad) + wind_en[0]

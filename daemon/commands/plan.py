@@ -78,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
         routes[name] = _plan_with_progress(name, lambda name=name: plan_route(
             points, start=0, closed=True, algorithm=name, params=params, deadline_s=deadline_s, seed=seed))
 
-    flying = FlyingModel.of(cfg.aircraft)
+    flying = FlyingModel.of(cfg.aircraft, alt_amsl_m=mission.home.alt_m + cfg.mission.cruise_alt_m)
     accept = cfg.mission.acceptance_radius_m
     predicted = {name: predict_flown(r.waypoints_xy, accept, flying) for name, r in routes.items()}
 

@@ -33,17 +33,19 @@ class FlyingModel:
     bank_limit_deg: float = 45.0
     navl1_period_s: float = 17.0
     navl1_damping: float = 0.75
+    tas_ratio: float = 1.0  # true over equivalent airspeed where it flies (``flight_model.eas2tas``)
 
     @classmethod
-    def of(cls, aircraft: object, airspeed_m_s: float | None = None) -> FlyingModel:
-        """From an ``Aircraft`` (read from the autopilot) or an ``[aircraft]`` config section."""
+    def of(cls, aircraft: object, airspeed_m_s: float | None = None, alt_amsl_m: float = 0.0) -> FlyingModel:
+        """From an ``Aircraft`` (read from the autopilot) or an ``[aircraft]`` config section, flying at
+        ``alt_amsl_m``."""
         speed = airspeed_m_s or getattr(aircraft, "airspeed_cruise_m_s", None) or aircraft.airspeed_m_s  # type: ignore[attr-defined]
         return cls(float(speed), aircraft.bank_limit_deg, aircraft.navl1_period_s,  # type: ignore[attr-defined]
-                   aircraft.navl1_damping)  # type: ignore[attr-defined]
+                   aircraft.navl1_damping, fm.eas2tas(alt_amsl_m))  # type: ignore[attr-defined]
 
     def turn_radius_m(self) -> float:
-        return max(turn_radius_m(self.airspeed_m_s, self.bank_limit_deg),
-                   l1_turn_radius_m(self.airspeed_m_s, self.navl1_period_s, self.navl1_damping))
+        v = self.airspeed_m_s * self.tas_ratio
+        return max(turn_radius_m(v, self.bank_limit_deg), l1_turn_radius_m(v, self.navl1_period_s, self.navl1_damping))
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,10 +68,11 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     first = wp[1] - wp[0]
     ccw = math.atan2(first[1], first[0]) if start_heading_rad is None else start_heading_rad
     v = model.airspeed_m_s
+    vt = v * model.tas_ratio
     heading = (math.pi / 2 - ccw) % (2 * math.pi)  # the model's heading is clockwise from north
     st = fm.AircraftState(e_m=float(wp[0, 0]), n_m=float(wp[0, 1]), u_m=ALTITUDE_M, heading_rad=heading,
-                          airspeed_m_s=v, on_ground=False, ve_m_s=v * math.sin(heading) + wind_en[0],
-                          vn_m_s=v * math.cos(heading) + wind_en[1])
+                          airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
+                          vn_m_s=vt * math.cos(heading) + wind_en[1])
     limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
     straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
     max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100
@@ -85,7 +88,8 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         pos = (st.e_m, st.n_m)
         l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
         bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1, model.navl1_damping)
-        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=v), limits, wind_en, dt_s)
+        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=v), limits, wind_en, dt_s,
+                model.tas_ratio)
         length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
         steps += 1
         if steps % every == 0:

@@ -435,7 +435,7 @@ class SimFlight:
         xy = np.array([plan.legs[i].xy for i in rows], dtype=float)
         aircraft = self.daemon.vehicle.aircraft
         governed = self.daemon.speed.plan.target_m_s if self.daemon.speed is not None else None
-        model = FlyingModel.of(aircraft, governed)
+        model = FlyingModel.of(aircraft, governed, self.scenario.frame.alt_m + self.scenario.mission.cruise_alt_m)
         prediction = predict_flown(xy, self.daemon.cfg.mission.acceptance_radius_m, model)  # the scenario's, as flown
         reached = events.of_kind("tp_reached")
         t0, t1 = reached[0]["sim_t_s"], reached[-1]["sim_t_s"]

@@ -275,7 +275,8 @@ class Vehicle:
         sticks = self._sticks(now_wall)
         demand = self._demand(sticks, dt)
         wind = self.wind.step(dt)
-        flight.step(self.state, demand, self._limits(), wind if not self.state.on_ground else (0.0, 0.0), dt)
+        flight.step(self.state, demand, self._limits(), wind if not self.state.on_ground else (0.0, 0.0), dt,
+                    flight.eas2tas(self.frame.alt_m + self.state.u_m))
         if self.mode == Mode.AUTO and self.armed:
             self._verify(dt)
 

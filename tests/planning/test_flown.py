@@ -101,7 +101,8 @@ def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys)
         for r in out["algorithms"].values():
             assert r["euclidean_length_m"] == r["length_m"]
             assert r["predicted_flown_m"] > 0.9 * r["euclidean_length_m"]
-            assert r["predicted_time_s"] == pytest.approx(r["predicted_flown_m"] / out["aircraft"]["airspeed_m_s"],
+            true_speed = out["aircraft"]["airspeed_m_s"] * out["aircraft"]["tas_ratio"]
+            assert r["predicted_time_s"] == pytest.approx(r["predicted_flown_m"] / true_speed,
                                                           rel=0.02)
     paper, fast_sga = results["paper"]["algorithms"]["sga"], results["fast"]["algorithms"]["sga"]
     assert paper["order"] == fast_sga["order"]

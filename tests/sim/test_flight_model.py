@@ -76,8 +76,20 @@ def test_fbwa_full_roll_override_turns_at_the_bank_limit():
         v.step(0.02, now_wall=0.0)
         if k > 1000:
             pts.append((v.state.e_m, v.state.n_m))
-    expected = 10.0**2 / (flight.G_M_S2 * math.tan(math.radians(45.0)))
+    true_speed = 10.0 * flight.eas2tas(v.frame.alt_m + 100.0)  # ArduPlane holds equivalent airspeed
+    expected = true_speed**2 / (flight.G_M_S2 * math.tan(math.radians(45.0)))
     assert round(expected, 1) == round(circle_radius(np.array(pts)), 1)
+
+
+def test_equivalent_airspeed_is_flown_faster_up_high():
+    """ISA: at sea level true and equivalent airspeed agree; at SITL's ~640 m the air is ~6 % thinner."""
+    assert 1.0 == flight.eas2tas(0.0)
+    assert 1.032 == pytest.approx(flight.eas2tas(644.0), abs=0.001)
+    st = airborne(20.0)
+    for _ in range(100):
+        flight.step(st, Demand(0.0, 0.0, 20.0), Limits(0.7, 3.0, 4.0, 10.0, 30.0), (0.0, 0.0), 0.1, 1.05)
+    assert 21.0 == pytest.approx(st.groundspeed_m_s)
+    assert 20.0 == pytest.approx(st.airspeed_m_s)
 
 
 def test_wind_drifts_the_ground_track():
