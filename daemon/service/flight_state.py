@@ -30,8 +30,8 @@ log = get_logger("flight_state")
 FILE_NAME = "flight_state.json"
 PERSIST_PERIOD_S = 0.2
 # Events after which the state is written at once, not at the next period.
-WAKE_ON = frozenset({"obstacle", "decision", "upload", "plan_active", "nn_active", "sga_active", "tp_reached",
-                     "failsafe", "failsafe_cleared", "adopted", "home_reached"})
+WAKE_ON = frozenset({"obstacle", "obstacle_mapped", "decision", "upload", "plan_active", "nn_active", "sga_active",
+                     "tp_reached", "failsafe", "failsafe_cleared", "adopted", "home_reached"})
 
 
 class FlightStateStore:
