@@ -195,11 +195,11 @@ def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, 
             e, n = (float(v) for v in np.asarray(frame.en(t.lat_deg, t.lon_deg)).ravel()[:2])
             return e, n, t.alt_rel_m, bool(hb.base_mode & 128)
 
-        def in_cruise():
+        def in_cruise():  # back over Home after the takeoff: the restart's gap cannot reach the tower (as above)
             def check() -> bool:
                 t, hb, cur = sitl.truth(), heartbeat(), sitl.latest("MISSION_CURRENT")
                 return (t is not None and hb is not None and cur is not None and hb.custom_mode == 10
-                        and t.alt_rel_m > 40.0 and cur.seq >= 3)
+                        and t.alt_rel_m > 40.0 and cur.seq == 2)
             return check
 
         def in_guided():  # the reflex of a reroute: ArduPlane flies the GUIDED detour
