@@ -34,9 +34,8 @@ class Aircraft:
     navl1_damping: float = 0.75
 
     def turn_radius_m(self, speed_m_s: float) -> float:
-        """The tightest turn it flies to a point: the bank limit's, or the L1 guidance's when wider."""
-        return max(turn_radius_m(speed_m_s, self.bank_limit_deg),
-                   l1_turn_radius_m(speed_m_s, self.navl1_period_s, self.navl1_damping))
+        """The tightest turn it flies to a point (``flown_turn_radius_m``)."""
+        return flown_turn_radius_m(speed_m_s, self.bank_limit_deg, self.navl1_period_s, self.navl1_damping)
 
     def avoid_distance_m(self, speed_m_s: float, clearance_m: float,
                          obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
@@ -56,6 +55,11 @@ def turn_radius_m(speed_m_s: float, bank_deg: float) -> float:
 def l1_turn_radius_m(speed_m_s: float, period_s: float, damping: float) -> float:
     """The circle AP_L1_Control's largest demand (Nu = 90 deg) flies: T v / (4 pi zeta)."""
     return period_s * speed_m_s / (4.0 * math.pi * damping)
+
+
+def flown_turn_radius_m(speed_m_s: float, bank_deg: float, period_s: float, damping: float) -> float:
+    """The tightest turn ArduPlane flies to a point: the bank limit's, or the L1 guidance's when wider."""
+    return max(turn_radius_m(speed_m_s, bank_deg), l1_turn_radius_m(speed_m_s, period_s, damping))
 
 
 def reaction_distance_m(speed_m_s: float, bank_deg: float) -> float:

@@ -33,7 +33,7 @@ from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.decision.reflex import Reflex
-from pathguard.decision.reroute import heading_vector, nearest_reachable, plan_reroute, side_of
+from pathguard.decision.reroute import Reroute, heading_vector, nearest_reachable, plan_reroute, side_of
 from pathguard.decision.resume import (
     STATE_VERSION,
     mission_fingerprint,
@@ -158,6 +158,9 @@ class DecisionTask:
         # Writes snapshot() at once (the daemon's flight-state store; None: not kept): before a
         # reflex, so a restart an instant later knows the obstacle it turned for.
         self.persist_now: Callable[[dict[str, Any]], Any] | None = None
+        # The turn flown now, as a restart that finds the aircraft in its GUIDED detour flies it on:
+        # {"epoch", "temporary": [[x, y], ...], "next_tp", "side"}.
+        self._detour: dict[str, Any] | None = None
         self._fingerprint = mission_fingerprint(self.tps_xy, self.labels)  # names this mission in the state
 
     @property
@@ -254,7 +257,12 @@ class DecisionTask:
                 "uploading": plan_to_state(self.mission.uploading if self.mission.uploading is not self.plan
                                            else None),
                 "obstacles": [o.as_dict() for o in self.obstacles.obstacles],
-                "reroutes": self.reroutes, "replans": self.replans}
+                "reroutes": self.reroutes, "replans": self.replans, "detour": self._detour}
+
+    def _persist(self) -> None:
+        """The state on disk now: before a reflex, so a restart an instant later knows what it turned for."""
+        if self.persist_now is not None:
+            self.persist_now(self.snapshot())
 
 
     async def adopt(self, state: dict[str, Any] | None) -> None:
@@ -306,6 +314,9 @@ class DecisionTask:
         if pilot:
             self.standing_down = True  # a pilot flies: pathguard waits for AUTO, as after any takeover
             self.events.emit("stand_down", mode=mode_name(s.custom_mode))
+        elif s.custom_mode == PlaneMode.GUIDED and self._detour_in_force(state):
+            self._detour = {**state["detour"], "epoch": self.epoch}  # still the turn in force, should this run die too
+            await self._resume_route("adopted GUIDED detour", self._detour_flown_on(state["detour"]))
         elif plan is None or blocked or s.custom_mode == PlaneMode.GUIDED:
             await self._resume_route("adopted " + ("GUIDED detour" if s.custom_mode == PlaneMode.GUIDED
                                                    else "route blocked" if blocked else "unknown mission"))
@@ -330,22 +341,42 @@ class DecisionTask:
                 log.warning("adopt_download_retry", error=str(exc))
                 await asyncio.sleep(0.5)
 
-    async def _resume_route(self, reason: str) -> None:
+    def _detour_in_force(self, state: dict[str, Any]) -> bool:
+        """Was the previous process's last act a turn (its detour persisted in its newest epoch) toward
+        a TP still to visit?"""
+        detour = state.get("detour")
+        return bool(detour) and detour.get("epoch") == state.get("epoch") and detour.get("next_tp") in self.remaining
+
+    def _detour_flown_on(self, detour: dict[str, Any]) -> list[Leg]:
+        """The persisted turn's legs from here: its temporary TPs still ahead (one behind is not flown
+        back to), the TP it committed to, then nearest neighbour to Home round every known obstacle,
+        as the previous process's NN reroute would have flown it."""
+        s = self.vehicle.state
+        pos, remaining = self._position(s), self.remaining
+        ahead = [p for p in np.asarray(detour["temporary"], dtype=float).reshape(-1, 2)
+                 if float((p - pos) @ heading_vector(s.heading_deg)) > 0.0]
+        rr = Reroute(detour["side"], np.array(ahead) if ahead else pos[None, :], remaining.index(detour["next_tp"]))
+        legs = self._detour_legs(rr, remaining)
+        return self._nn_legs(rr, remaining, legs if ahead else legs[1:])  # no temporary TP where it is now
+
+    async def _resume_route(self, reason: str, legs: list[Leg] | None = None) -> None:
         """Nearest neighbour from where the aircraft is over the remaining TPs to Home, round every
-        known obstacle: uploaded, verified and flown from its first item (retried by the tick)."""
+        known obstacle (or ``legs``): uploaded, verified and flown from its first item (retried by the tick)."""
         s = self.vehicle.state
         remaining = self.remaining
-        points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
-        route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
-                           obstacles=self._circles(points))
-        legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
-                               {k + 1: tp for k, tp in enumerate(remaining)})
+        if legs is None:
+            points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+            route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
+                               obstacles=self._circles(points))
+            legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
+                                   {k + 1: tp for k, tp in enumerate(remaining)})
         alt = None
         if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
             alt = self.lidar_failsafe.raised_alt_m
             legs = [replace(leg, alt_m=alt) for leg in legs]
         plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
-        self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"])
+        self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"],
+                         detour=any(leg.role == "temp" for leg in legs))
         if await self.mission.activate(plan):
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
@@ -570,8 +601,6 @@ class DecisionTask:
 
     def _start_flow(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, **why: Any) -> None:
         self.epoch += 1
-        if self.persist_now is not None:
-            self.persist_now(self.snapshot())
         if self._flow is not None and not self._flow.done():
             self._tell()  # cancelling the older flow logs events of its own: what caused that comes first
         self._cancel_flow()
@@ -674,9 +703,12 @@ class DecisionTask:
 
     async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
+        new = not ids <= self._answered
         self._answered = self._answered | ids
         pos = self._position(s)
         if row.decision in ("climb", "sharp_climb"):
+            if new:
+                self._persist()
             await self._climb(epoch, row, ids, sweep, s, t_reading)
             return
         # The detour is round what blocks the heading; a side beam's obstacle (a wall beside) is only kept out.
@@ -702,6 +734,9 @@ class DecisionTask:
                                    next_tp=remaining[rr.next_tp] if remaining else None)
         self.reroutes += 1
         self.temporary_xy.extend(map(tuple, rr.temporary_xy.tolist()))
+        self._detour = {"epoch": epoch, "temporary": [[round(v, 2) for v in p] for p in rr.temporary_xy.tolist()],
+                        "next_tp": self.manoeuvre.next_tp, "side": rr.side}
+        self._persist()
         # Reflex: Table 1's manoeuvre goes on the wire first; the NN route is built while it flies.
         reflex: asyncio.Task | None = None
         worker_job = None
@@ -814,12 +849,15 @@ class DecisionTask:
         tp_of_point = {k: tp for k, tp in enumerate(order)}
         return legs_from_route(xy[:-1], index[:-1], tp_of_point)
 
-    def _nn_plan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> RoutePlan:
+    def _nn_legs(self, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg]:
+        """``detour``, then nearest neighbour from the TP it commits to over the rest, round every known obstacle."""
         points, order = self._from_next_tp(rr, remaining)
         route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
                            obstacles=self._circles(points))
-        legs = detour + self._route_legs(route.waypoints_xy, route.point_index, order)
-        return RoutePlan(epoch, "nn", tuple(self.mission.framed(legs, takeoff=False)))
+        return detour + self._route_legs(route.waypoints_xy, route.point_index, order)
+
+    def _nn_plan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> RoutePlan:
+        return RoutePlan(epoch, "nn", tuple(self.mission.framed(self._nn_legs(rr, remaining, detour), takeoff=False)))
 
     async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathguard import flight_model as fm
-from pathguard.aircraft import l1_turn_radius_m, turn_radius_m
+from pathguard.aircraft import flown_turn_radius_m
 
 DT_S = 0.1
 ALTITUDE_M = 50.0  # the model flies level; any height clear of the ground will do
@@ -44,8 +44,8 @@ class FlyingModel:
                    aircraft.navl1_damping, fm.eas2tas(alt_amsl_m))  # type: ignore[attr-defined]
 
     def turn_radius_m(self) -> float:
-        v = self.airspeed_m_s * self.tas_ratio
-        return max(turn_radius_m(v, self.bank_limit_deg), l1_turn_radius_m(v, self.navl1_period_s, self.navl1_damping))
+        return flown_turn_radius_m(self.airspeed_m_s * self.tas_ratio, self.bank_limit_deg, self.navl1_period_s,
+                                   self.navl1_damping)
 
 
 @dataclass(frozen=True, eq=False)

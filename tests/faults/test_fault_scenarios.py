@@ -164,10 +164,16 @@ async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tm
     nn = next(e for e in h.of_kind("nn_active") if e["epoch"] == epoch)
     retried = next(e for e in h.of_kind("replan_requested") if (e["epoch"], e["attempt"]) == (epoch, 2))
     stale = [e for e in h.of_kind("replan_discarded") if e["epoch"] == epoch]
-    outcome = next(e for e in h.of_kind("sga_active") + stale if e["epoch"] == epoch)
+    overtaken = [e for e in h.of_kind("replan_cancelled") if e["epoch"] == epoch and h.events.index(e) >
+                 h.events.index(retried)]
+    outcome = min((e for e in h.of_kind("sga_active") + stale + overtaken if e["epoch"] == epoch), key=h.events.index)
     assert h.events.index(nn) < h.events.index(outcome)  # the NN route flew meanwhile
     assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(outcome)
-    assert "replan" in k[h.events.index(retried):h.events.index(outcome)]
+    if outcome in overtaken:
+        # A newer obstacle came while the retry ran: its own replan, by the restarted worker, flies.
+        assert any(h.events.index(e) > h.events.index(outcome) for e in h.of_kind("sga_active")), outcome
+    else:
+        assert "replan" in k[h.events.index(retried):h.events.index(outcome)]
     if stale:
         assert "TPs reached meanwhile" == stale[0]["error"]
         assert epoch not in [e["epoch"] for e in h.of_kind("sga_active")]

@@ -168,8 +168,11 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
     # on from where the aircraft is. The upload kill: the half-written mission is not ours.
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
-    # Killed the instant the reflex was on the wire: the obstacle it turned for was on disk before it.
+    # Killed the instant the reflex was on the wire: the obstacle it turned for, and the turn, were on disk
+    # before it; the restart flies that turn on to the TP it committed to (TP 11), not back round the tower.
     assert adopted[1]["obstacles"] >= 1, adopted
+    resumed = next(e for e in runs_events[2] if e["kind"] == "resume_route")
+    assert "TP 11" == resumed["order"][0], resumed
     assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
 
 
@@ -247,7 +250,7 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
                   in state_file.read_text(), 5.0, "the failsafe in the persisted state", first)
             first.proc.send_signal(signal.SIGKILL)
             first.wait(10)
-            killed_t = sim.truth.sim_time_s
+            killed_t, alt_killed = sim.truth.sim_time_s, sim.truth.alt_rel_m
             second = start_run(tmp_path, config, link_url(port), None)
             runs.append(second)
             # 25 s simulated with the sensor still quiet (on the simulator's clock: a loaded machine slows it).
@@ -268,7 +271,10 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
     adopted = next(e for e in events if e["kind"] == "adopted")
     # The raised plan on board, verified (state_plan) or killed while its read-back ran (state_uploading).
     assert adopted["how"] in ("state_plan", "state_uploading") and "continue_raised" == adopted["failsafe"], adopted
-    assert all(abs(z - raised) < 0.1 for z in alts_quiet) and alt_quiet > raised - 10.0, (alts_quiet, alt_quiet)
+    # Kept raised: the mission on board still at the raised height, and the aircraft no lower than at the kill
+    # (ArduPlane climbs to a raised waypoint along the leg, so how far it has got depends on the leg).
+    assert all(abs(z - raised) < 0.1 for z in alts_quiet) and alt_quiet > min(alt_killed, raised) - 2.0, (
+        alts_quiet, alt_quiet, alt_killed)
     assert "failsafe_cleared" in kinds and "home_reached" in kinds
     assert "upload" not in kinds[:kinds.index("failsafe_cleared")]  # nothing lowered it while the sensor was out
     assert all(abs(z - cruise) < 0.1 for z in alts_end)  # lowered once it delivered again
