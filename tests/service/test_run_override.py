@@ -36,7 +36,7 @@ def test_sigterm_during_a_reflex_override_releases_it_before_exit(tmp_path: Path
     config = write_config(tmp_path, extra, mission=scenario_mission_file(tmp_path, SCENARIO),
                           service="start_mission = true")
     port = new_port()
-    with NotifyListener() as notify, sim_autopilot(port, scenario=SCENARIO, speedup=4.0) as sim:
+    with NotifyListener() as notify, sim_autopilot(port, scenario=SCENARIO, speedup=8.0) as sim:
         run = start_run(tmp_path, config, link_url(port), notify)
         try:
             deadline = time.monotonic() + 60.0

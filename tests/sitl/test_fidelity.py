@@ -44,6 +44,12 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
     sitl = await fly("no_obstacle", 10.0, str(sitl_binary))
     row = compare("no_obstacle", builtin, sitl)
     assert row["targets_met"]["same_outcome"], row
+    # On ArduPlane, as for the other shipped scenarios (test_scenarios_on_sitl.py): complete, nothing decided.
+    flown = sitl["summary"]
+    assert (True, 0, True) == (flown["completed"], flown["collisions"], flown["home_reached"]), flown
+    assert flown["tps_planned"] == len(flown["tps_visited"])
+    assert ({}, True, True) == tuple(flown["autopilot_setup"][k] for k in ("failed", "sitl", "heading_ok"))
+    assert not [e for e in sitl["events"] if e["kind"] == "decision"]
     for side in ("builtin", "sitl"):
         measured = row[side]
         assert all(measured[k] is not None for k in ("turn_radius_m", "climb_rate_m_s", "takeoff_distance_m",

@@ -19,7 +19,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 SPEEDUP = 10.0  # SITL keeps its clock at 10x on 2 cores beside the daemon: checked in every flight below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
-SCENARIOS = ("no_obstacle", "figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
+# no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
+SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
 
 
 async def fly_on_sitl(name: str, sitl_binary, tmp_path) -> tuple[dict, SimHarness, ArduPlaneSitl]:
