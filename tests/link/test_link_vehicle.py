@@ -204,6 +204,10 @@ async def test_failed_upload_in_auto_without_fallback_loiters(sim_rig: Rig) -> N
     result = await v.upload_mission(route(v, 3))
     assert ("rejected", False) == (result.outcome, result.restored_last_verified)
     state = await v.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+    # The simulator's truth is refreshed once a step; its heartbeat can tell the new mode before that.
+    deadline = time.monotonic() + 1.0
+    while sim.truth.mode != PlaneMode.LOITER and time.monotonic() < deadline:
+        await asyncio.sleep(0.01)
     assert PlaneMode.LOITER == sim.truth.mode == state.custom_mode
 
 
