@@ -356,8 +356,8 @@ class DecisionTask:
         ahead = [p for p in np.asarray(detour["temporary"], dtype=float).reshape(-1, 2)
                  if float((p - pos) @ heading_vector(s.heading_deg)) > 0.0]
         rr = Reroute(detour["side"], np.array(ahead) if ahead else pos[None, :], remaining.index(detour["next_tp"]))
-        legs = self._detour_legs(rr, remaining)
-        return self._nn_legs(rr, remaining, legs if ahead else legs[1:])  # no temporary TP where it is now
+        legs = self._detour_legs(rr, remaining) if ahead else self._hop_legs(pos, detour["next_tp"])
+        return self._nn_legs(rr, remaining, legs)
 
     async def _resume_route(self, reason: str, legs: list[Leg] | None = None) -> None:
         """Nearest neighbour from where the aircraft is over the remaining TPs to Home, round every
@@ -836,14 +836,16 @@ class DecisionTask:
     def _detour_legs(self, rr: Any, remaining: list[int]) -> list[Leg]:
         """Temporary TP 1, temporary TP 2 and any detour points from there to the next TP."""
         temp = rr.temporary_xy
-        legs = [Leg("temp", tuple(p)) for p in temp]
-        target = self.tps_xy[remaining[rr.next_tp]][None, :]
-        pair = np.vstack([temp[-1:], target])
+        return [Leg("temp", tuple(p)) for p in temp] + self._hop_legs(temp[-1], remaining[rr.next_tp])
+
+    def _hop_legs(self, from_xy: np.ndarray, tp: int) -> list[Leg]:
+        """The detour points from ``from_xy`` to TP ``tp`` round every known obstacle (none if the leg is clear)."""
+        pair = np.vstack([np.asarray(from_xy, dtype=float)[None, :], self.tps_xy[tp][None, :]])
         circles = self._circles(pair)
-        if circles:
-            hop = plan_route(pair, start=0, end=1, closed=False, algorithm="nn", obstacles=circles)
-            legs += [Leg("detour", tuple(p)) for p, i in zip(hop.waypoints_xy, hop.point_index, strict=True) if i < 0]
-        return legs
+        if not circles:
+            return []
+        hop = plan_route(pair, start=0, end=1, closed=False, algorithm="nn", obstacles=circles)
+        return [Leg("detour", tuple(p)) for p, i in zip(hop.waypoints_xy, hop.point_index, strict=True) if i < 0]
 
     def _route_legs(self, xy: np.ndarray, index: np.ndarray, order: list[int]) -> list[Leg]:
         tp_of_point = {k: tp for k, tp in enumerate(order)}
