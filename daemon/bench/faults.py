@@ -18,11 +18,13 @@ from typing import Any
 
 from pathguard.commands import common
 from pathguard.configuration import Config
+from pathguard.errors import InputError
 
 HELP = "fault matrix: per fault handled yes/no, time to recover, mission completed; RSS at 5000 readings/s"
 
 FAULTS_DIR = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "faults"
 SPEEDUP = 25.0
+SERVICE_SPEEDUP = 10.0  # `pathguard run` keeps wall time: its reflex and timeouts stretch by the speedup
 
 Events = list[dict[str, Any]]
 
@@ -113,14 +115,23 @@ CASES = (
 )
 
 
-async def _fly(case: Case, base: Config, speedup: float) -> dict[str, Any]:
+def case_folder(out: Path | None, case: Case) -> Path | None:
+    """Where a fault's flight record is kept (``--out``): one folder per row."""
+    if out is None:
+        return None
+    slug = "".join(c if c.isalnum() else "_" for c in case.name).strip("_")
+    return out / "_".join(filter(None, slug.split("_")))
+
+
+async def _fly(case: Case, base: Config, speedup: float, out: Path | None = None) -> dict[str, Any]:
     from pathguard.testing import SimHarness
 
     cfg = base
     if case.failsafe:
         cfg = replace(base, avoidance=replace(base.avoidance, lidar_failsafe=case.failsafe))
     wall0 = time.monotonic()
-    async with SimHarness(FAULTS_DIR / f"{case.scenario}.toml", speedup=speedup, config=cfg) as h:
+    async with SimHarness(FAULTS_DIR / f"{case.scenario}.toml", speedup=speedup, config=cfg,
+                          out_dir=case_folder(out, case)) as h:
         if case.pilot_auto_after_s is not None:
             await h.wait_for("stand_down", timeout=60)
             await asyncio.sleep(case.pilot_auto_after_s)
@@ -128,6 +139,18 @@ async def _fly(case: Case, base: Config, speedup: float) -> dict[str, Any]:
         finished = await h.finished(timeout=120)
         summary = h.summary()
         events = list(h.events)
+    return fault_row(case, events, summary, finished, wall0)
+
+
+def _handled(case: Case, events: Events, summary: dict[str, Any]) -> bool:
+    try:
+        return case.handled(events, summary)
+    except KeyError:  # a flight that ended before its summary had the figures the rule reads
+        return False
+
+
+def fault_row(case: Case, events: Events, summary: dict[str, Any], finished: bool, wall0: float) -> dict[str, Any]:
+    """One row of the matrix from a flight's events (``sim_t_s`` on the autopilot's clock) and summary."""
     faults = [e for e in events if e["kind"] == "fault_injected"]
     t_fault = faults[0]["sim_t_s"] if faults else 0.0
     if case.takes_effect is not None:
@@ -136,7 +159,7 @@ async def _fly(case: Case, base: Config, speedup: float) -> dict[str, Any]:
     recovery = case.recovered(events, t_fault)
     return {
         "fault": case.name, "scenario": case.scenario.lstrip("./"),
-        "handled": bool(finished and case.handled(events, summary) and summary["collisions"] == 0),
+        "handled": bool(finished and _handled(case, events, summary) and summary["collisions"] == 0),
         "recover_s": round(recovery["sim_t_s"] - t_fault, 1) if recovery else None,
         "recovered_by": recovery["kind"] if recovery else None,
         "completed": summary["completed"], "reroutes": summary["reroutes"], "replans": summary["replans"],
@@ -195,20 +218,32 @@ async def resource_run(base: Config, *, speedup: float = 15.0, sim_minutes: floa
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--speedup", type=float, default=SPEEDUP, help=f"simulator speedup (default {SPEEDUP:g})")
+    p.add_argument("--speedup", type=float, default=None,
+                   help=f"simulator speedup (default {SPEEDUP:g}; with --service {SERVICE_SPEEDUP:g})")
+    p.add_argument("--service", action="store_true",
+                   help="fly each fault through `pathguard run` as a child process (as systemd starts it) "
+                        "instead of the daemon in this process")
     p.add_argument("--only", nargs="*", default=None, metavar="SCENARIO",
                    help="run only these fault scenarios (file stems in config/scenarios/faults)")
-    p.add_argument("--no-resource", action="store_true", help="skip the 10-minute 5000 readings/s resource run")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="keep each fault's flight record in DIR/<fault> (with --service: the run's folder, "
+                        "its config, log and state)")
+    p.add_argument("--no-resource", action="store_true",
+                   help="skip the 10-minute 5000 readings/s resource run (in-process; never run with --service)")
 
 
-async def _run(cfg: Config, speedup: float, only: list[str] | None, resource: bool) -> dict[str, Any]:
+async def _run(cfg: Config, speedup: float, only: list[str] | None, resource: bool, service: bool,
+               out: Path | None = None) -> dict[str, Any]:
+    fly = _fly
+    if service:
+        from pathguard.bench.faults_service import fly_service as fly
     rows = []
     for case in CASES:
         if only and case.scenario.lstrip("./") not in only:
             continue
-        rows.append(await _fly(case, cfg, speedup))
-    out: dict[str, Any] = {"speedup": speedup, "faults": rows,
-                           "handled": sum(r["handled"] for r in rows), "total": len(rows)}
+        rows.append(await fly(case, cfg, speedup, out))
+    out: dict[str, Any] = {"speedup": speedup, "through": "pathguard run" if service else "in-process",
+                           "faults": rows, "handled": sum(r["handled"] for r in rows), "total": len(rows)}
     if resource:
         res = await resource_run(cfg)
         res.pop("samples")
@@ -218,7 +253,16 @@ async def _run(cfg: Config, speedup: float, only: list[str] | None, resource: bo
 
 def main(args: argparse.Namespace) -> int:
     cfg = common.config_from(args)
-    out = asyncio.run(_run(cfg, args.speedup, args.only, not args.no_resource))
+    if args.only:
+        known = {case.scenario.lstrip("./") for case in CASES}
+        if unknown := sorted(set(args.only) - known):
+            raise InputError("--only", "", f"unknown fault scenario {', '.join(unknown)}; "
+                             f"expected some of {', '.join(sorted(known))}")
+    speedup = args.speedup or (SERVICE_SPEEDUP if args.service else SPEEDUP)
+    if speedup <= 0:
+        raise InputError("--speedup", "", f"found {speedup!r}, expected a value > 0")
+    out = asyncio.run(_run(cfg, speedup, args.only, not (args.no_resource or args.service), args.service,
+                           args.out))
     if args.json:
         common.print_json(out)
     else:

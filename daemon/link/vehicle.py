@@ -165,6 +165,8 @@ class Vehicle:
         self.recoveries: list[dict[str, Any]] = []  # each re-verification after a link loss or reboot
         self.invalid: Counter[str] = Counter()  # telemetry values refused (NaN, lat > 90, ...), by slot
         self._time_boot_ms: int | None = None
+        # (monotonic s when heard, autopilot boot s): the autopilot's own clock, which a simulator runs fast
+        self.autopilot_clock: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ lifecycle
     async def __aenter__(self) -> Vehicle:
@@ -397,6 +399,7 @@ class Vehicle:
         if not self._from_autopilot(msg):
             return
         last, self._time_boot_ms = self._time_boot_ms, msg.time_boot_ms
+        self.autopilot_clock = (time.monotonic(), msg.time_boot_ms / 1000.0)
         if last is not None and msg.time_boot_ms + 2000 < last:
             self._note_reboot("time_boot_ms")
 

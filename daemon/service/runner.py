@@ -288,6 +288,28 @@ class Runner:
                 last_rotate = time.monotonic()
                 await asyncio.to_thread(self.record.rotate)
 
+    def _world_faults(self, driver: LidarDriver) -> Any:
+        """With the simulated LIDAR, the companion faults of its ``[lidar] world`` (LIDAR and planner
+        worker): a bench flies them through the service itself (``pathguard bench faults --service``)."""
+        cfg = self.cfg
+        if cfg.lidar.driver != "sim" or not cfg.lidar.world:
+            return None
+        from pathguard.sim.faults import COMPANION_FAULTS, CompanionFaults
+        from pathguard.sim.scenario import load_scenario
+
+        specs = [f for f in load_scenario(cfg.resolve(cfg.lidar.world)).faults if f.kind in COMPANION_FAULTS]
+        if not specs:
+            return None
+        faults = CompanionFaults(specs, self.events, driver, self.daemon,
+                                 lambda: self.daemon.vehicle.autopilot_clock if self.daemon.vehicle else None)
+
+        async def injected() -> None:
+            try:
+                await faults.run()
+            except Exception as exc:  # a bench's fault must never end the flight it is injected into
+                log.error("sim_faults_failed", error=f"{type(exc).__name__}: {exc}")
+        return injected()
+
     # ------------------------------------------------------------------ the run
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
@@ -315,6 +337,8 @@ class Runner:
                        loop.create_task(watchdog_task(self.notifier, self._healthy,
                                                       self.notifier.watchdog_interval_s()), name="watchdog"),
                        loop.create_task(self._housekeeping(), name="housekeeping")]
+            if (faults := self._world_faults(driver)) is not None:
+                helpers.append(loop.create_task(faults, name="sim-faults"))
             await asyncio.wait({self._daemon_task, ready}, return_when=asyncio.FIRST_COMPLETED)
             if ready.done() and not ready.cancelled() and ready.exception() is not None:
                 self.failure = str(ready.exception())

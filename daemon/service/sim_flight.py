@@ -20,23 +20,30 @@ import json
 import math
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pathguard.configuration import Config, load_config
 from pathguard.errors import first_cause
 from pathguard.logs import get_logger
-from pathguard.missions import load_mission
+from pathguard.missions import GeoPoint, Mission, TargetPoint, load_mission, write_waypoints
 from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
 from pathguard.service.flight_record import TIMELINE, TLOG, TlogWriter
 from pathguard.service.lidar_factory import with_pose_telemetry
 from pathguard.service.timeline_recorder import TimelineRecorder
 from pathguard.sim.autopilot import SimAutopilot
+from pathguard.sim.faults import (
+    COMPANION_FAULTS,
+    TRIGGER_TIMEOUT_S,
+    TRIGGERS,
+    apply_autopilot_fault,
+    apply_companion_fault,
+)
 from pathguard.sim.home_world import HomeWorld
 from pathguard.sim.lidar import SimLidar
 from pathguard.sim.scenario import Scenario, load_scenario
@@ -45,14 +52,6 @@ from pathguard.sim.telemetry_pose import PoseSample, TelemetryPose, sample_of
 log = get_logger("sim_flight")
 
 SAMPLE_S = 0.02  # wall period of the truth sampler (track, clearance)
-UPLOAD_RESULTS = {"error": mavlink.MAV_MISSION_ERROR, "denied": mavlink.MAV_MISSION_DENIED,
-                  "invalid": mavlink.MAV_MISSION_INVALID, "no_space": mavlink.MAV_MISSION_NO_SPACE, "timeout": None}
-# Faults whose hooks are on the companion's side (the LIDAR, the worker): injected against any
-# autopilot, ArduPlane SITL included. The others need the built-in autopilot's hooks.
-COMPANION_FAULTS = frozenset({"lidar_stale", "lidar_disconnect", "lidar_garbage", "lidar_spike", "worker_kill",
-                              "worker_hang", "worker_slow"})
-TRIGGERS = {"takeoff": "mission_started", "mission_start": "mission_started", "first_detection": "obstacle",
-            "first_reroute": "reroute", "first_replan": "replan_requested", "first_upload": "upload"}
 
 
 def box_corners(box: Any) -> np.ndarray:
@@ -82,6 +81,16 @@ def scenario_targets(scenario: Scenario) -> MissionTargets:
                           offsets)
 
 
+def write_scenario_mission(scenario: Scenario, path: Path) -> Path:
+    """The scenario's TPs as a .waypoints mission file (what `pathguard run` flies)."""
+    targets = scenario_targets(scenario)
+    home = scenario.home
+    tps = tuple(TargetPoint(lat, lon, scenario.mission.cruise_alt_m, label)
+                for lat, lon, label in zip(targets.lat_deg, targets.lon_deg, targets.labels, strict=True))
+    write_waypoints(path, Mission(str(path), GeoPoint(home.lat_deg, home.lon_deg, home.alt_amsl_m), tps))
+    return path
+
+
 def flight_config(base: Config, scenario: Scenario, url: str, seed: int) -> Config:
     """The config the daemon flies a scenario with: the user's, with the scenario's mission and sensor."""
     m, lidar = scenario.mission, scenario.lidar
@@ -93,6 +102,32 @@ def flight_config(base: Config, scenario: Scenario, url: str, seed: int) -> Conf
         lidar=replace(base.lidar, driver="sim", rate_hz=lidar.rate_hz, max_range_m=lidar.max_range_m),
         planner=replace(base.planner, seed=base.planner.seed if base.planner.seed is not None else seed),
     )
+
+
+class ClearanceWatch:
+    """The true clearance of a flown track from a world's obstacles: its minimum and the collisions
+    (entering an obstacle is one, however many samples stay inside), each told as a ``collision`` event."""
+
+    def __init__(self, world: Any, events: Callable[[], EventLog | None]) -> None:
+        self.world = world
+        self.events = events
+        self.min_m = math.inf
+        self.collisions = 0
+        self._inside = False
+
+    def record(self, here: np.ndarray, swept: np.ndarray) -> None:
+        """``here``, and ``swept`` the points flown since the last record."""
+        if not self.world.obstacles:
+            return
+        clearance = float(np.min(self.world.clearance_many(swept)))
+        self.min_m = min(self.min_m, clearance)
+        inside = clearance <= 0.0
+        if inside and not self._inside:
+            self.collisions += 1
+            if (events := self.events()) is not None:
+                events.emit("collision", e_m=round(float(here[0]), 1), n_m=round(float(here[1]), 1),
+                            alt_m=round(float(here[2]), 1))
+        self._inside = inside
 
 
 class SimFlight:
@@ -114,9 +149,6 @@ class SimFlight:
         self.track: list[tuple[float, float, float]] = []
         # (simulated s, east, north, altitude, roll deg, groundspeed) as flown, for comparing flights
         self.samples: list[tuple[float, float, float, float, float, float]] = []
-        self.min_clearance_m = math.inf
-        self.collisions = 0
-        self._colliding = False  # inside an obstacle at the last sample: one collision, not one per sample
         self.faults: list[dict[str, Any]] = []
         self._tasks: list[asyncio.Task] = []
         self._stop = asyncio.Event()
@@ -131,6 +163,7 @@ class SimFlight:
         self.autopilot_setup: dict[str, Any] | None = None
         if autopilot_url:
             self.world = HomeWorld(self.scenario, self._autopilot_home)
+        self.clearance = ClearanceWatch(self.world, lambda: self.events)
         self.status_text = ""
         self.timeline: TimelineRecorder | None = None
         self.tlog: TlogWriter | None = None
@@ -306,16 +339,15 @@ class SimFlight:
     def _record(self, here: np.ndarray, swept: np.ndarray) -> None:
         """One position of the track; ``swept`` are the points flown since the last one, for clearance."""
         self.track.append(tuple(map(float, here)))
-        if not self.world.obstacles:
-            return
-        clearance = float(np.min(self.world.clearance_many(swept)))
-        self.min_clearance_m = min(self.min_clearance_m, clearance)
-        colliding = clearance <= 0.0
-        if colliding and not self._colliding:
-            self.collisions += 1
-            self.events.emit("collision", e_m=round(float(here[0]), 1), n_m=round(float(here[1]), 1),
-                             alt_m=round(float(here[2]), 1))
-        self._colliding = colliding
+        self.clearance.record(here, swept)
+
+    @property
+    def collisions(self) -> int:
+        return self.clearance.collisions
+
+    @property
+    def min_clearance_m(self) -> float:
+        return self.clearance.min_m
 
     async def _sample_telemetry(self) -> None:
         """The track and clearance from each new telemetry position (no truth to read from an external
@@ -353,7 +385,7 @@ class SimFlight:
         if spec.trigger is not None:
             while self.events is None:
                 await asyncio.sleep(0.01)
-            await self.events.wait_for(TRIGGERS[spec.trigger], timeout=3600.0)
+            await self.events.wait_for(TRIGGERS[spec.trigger], timeout=TRIGGER_TIMEOUT_S)
             await asyncio.sleep(spec.delay_s / self.speedup)
         else:
             while self.now_s() < spec.at_s:
@@ -364,32 +396,11 @@ class SimFlight:
         self.events.emit("fault_injected", **record)
 
     def apply_fault(self, spec: Any) -> None:
-        sim, lidar, d = self.sim, self.lidar, self.daemon
-        duration = spec.duration_s or 0.0
-        match spec.kind:
-            case "link_drop":
-                sim.set_link_silent(duration)  # wall seconds: the link's timeouts are wall time
-            case "lidar_stale":
-                lidar.stale(duration)
-            case "lidar_disconnect":
-                lidar.disconnect(duration)
-            case "lidar_garbage":
-                lidar.garbage(spec.ratio, duration)
-            case "lidar_spike":
-                lidar.spike(spec.range_m, spec.count, spec.sector)
-            case "worker_kill":
-                d.worker.kill()
-            case "worker_hang":
-                d.decision.worker_hang_s = duration
-            case "worker_slow":
-                d.decision.worker_slow_s = duration
-            case "upload_reject":
-                sim.reject_mission_item(spec.seq if spec.seq is not None else 1, UPLOAD_RESULTS[spec.result],
-                                        spec.count)
-            case "autopilot_reboot":
-                sim.reboot()
-            case "mode_override":
-                sim.set_mode(spec.mode_number)
+        if spec.kind in COMPANION_FAULTS:
+            # The LIDAR's clock is the simulator's; the worker's is wall time.
+            apply_companion_fault(spec, self.lidar, self.daemon, wall_s_per_sim_s=1.0 / self.speedup)
+        else:
+            apply_autopilot_fault(spec, self.sim)
 
     # ------------------------------------------------------------------ report
     def summary(self) -> dict[str, Any]:

@@ -192,7 +192,9 @@ class FaultSpec:
     at_s: float | None = field(default=None, metadata=meta("simulated time it starts", min=0.0))
     trigger: Trigger | None = field(default=None, metadata=meta("event it starts at, instead of at_s"))
     delay_s: float = field(default=0.0, metadata=meta("seconds after the trigger", min=0.0))
-    duration_s: float | None = field(default=None, metadata=meta("how long it lasts", min=0.0))
+    duration_s: float | None = field(default=None, metadata=meta(
+        "how long it lasts: simulated s (link_drop and worker_hang: wall s, as the timeouts they must outlast)",
+        min=0.0))
     seq: int | None = field(default=None, metadata=meta("upload_reject: the mission item refused", min=0))
     result: Literal["error", "denied", "invalid", "no_space", "timeout"] = field(default="error", metadata=meta(
         "upload_reject: the MISSION_ACK sent, or 'timeout' (no answer)"))

@@ -14,8 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from pathguard.missions import GeoPoint, Mission, TargetPoint, write_waypoints
-from pathguard.service.sim_flight import free_udp_port, scenario_targets
+from pathguard.service.sim_flight import free_udp_port, write_scenario_mission
 from pathguard.sim.autopilot import SimAutopilot
 from pathguard.sim.scenario import load_scenario
 from pathguard.testing import NotifyListener
@@ -140,11 +139,4 @@ def stop_gracefully(run: RunProcess, sig: int = signal.SIGTERM, timeout_s: float
 
 def scenario_mission_file(folder: Path, scenario_path: Path) -> Path:
     """The scenario's TPs as a .waypoints mission file (what `pathguard run` flies)."""
-    scenario = load_scenario(scenario_path)
-    targets = scenario_targets(scenario)
-    home = scenario.home
-    tps = tuple(TargetPoint(lat, lon, scenario.mission.cruise_alt_m, label)
-                for lat, lon, label in zip(targets.lat_deg, targets.lon_deg, targets.labels, strict=True))
-    path = folder / f"{scenario_path.stem}.waypoints"
-    write_waypoints(path, Mission(str(path), GeoPoint(home.lat_deg, home.lon_deg, home.alt_amsl_m), tps))
-    return path
+    return write_scenario_mission(load_scenario(scenario_path), folder / f"{scenario_path.stem}.waypoints")
