@@ -31,7 +31,9 @@ from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, route_blocked
 from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
+from pathguard.decision.mode_arbiter import ModeArbiter
 from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
+from pathguard.decision.progress import TourProgress
 from pathguard.decision.reflex import Reflex
 from pathguard.decision.reroute import Reroute, heading_vector, nearest_reachable, plan_reroute, side_of
 from pathguard.decision.resume import (
@@ -62,10 +64,6 @@ COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much fl
 TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
-HOME_REACHED_M = 90.0  # RTL loiters round Home; inside this the tour is closed
-PILOT_MODES = frozenset({PlaneMode.MANUAL, PlaneMode.STABILIZE, PlaneMode.TRAINING, PlaneMode.ACRO,
-                         PlaneMode.FBWA, PlaneMode.FBWB, PlaneMode.CRUISE, PlaneMode.AUTOTUNE, PlaneMode.CIRCLE,
-                         PlaneMode.LOITER, PlaneMode.RTL, PlaneMode.TAKEOFF})
 HORIZONTAL_SECTORS = ("head", "left", "right")
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
@@ -125,18 +123,14 @@ class DecisionTask:
         self.initial_plan: RoutePlan | None = None
         self.replanned: list[RoutePlan] = []
         self.temporary_xy: list[tuple[float, float]] = []
-        self.visited: list[int] = []
-        self.home_reached = False
-        self.completed = asyncio.Event()
-        self.standing_down = False
+        self.progress = TourProgress(self.labels, events)
+        self.arbiter = ModeArbiter(self.mission, vehicle, events, lambda: self.progress.remaining, self._take_over)
         self.manoeuvre: Manoeuvre | None = None
         self.latency = Latencies()
         self.reflex = Reflex(cfg, vehicle, self.mission, self.latency.reflex)
         self.reroutes = 0
         self.replans = 0
         self._flow: asyncio.Task | None = None
-        self._reached_count = 0
-        self._last_mode: int | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self._told_obstacles: set[int] = set()  # obstacles an "obstacle" event has named
         self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
@@ -148,12 +142,6 @@ class DecisionTask:
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
-        self._progress: tuple[int, int] | None = None  # (id of the plan in force, mission_current) last seen
-        self._link_ok_seen: bool | None = None
-        self._recoveries_seen = 0
-        self._reboots_seen = 0
-        self._reboot_resume: int | None = None  # after an autopilot reboot: the item to resume AUTO at
-        self._mission_rtl = False  # in RTL because our mission's NAV_RETURN_TO_LAUNCH put it there
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
         # Writes snapshot() at once (the daemon's flight-state store; None: not kept): before a
         # reflex, so a restart an instant later knows the obstacle it turned for.
@@ -178,12 +166,16 @@ class DecisionTask:
     failsafe = property(lambda self: self.lidar_failsafe.action,
                         lambda self, v: setattr(self.lidar_failsafe, "action", v))
     failsafes = property(lambda self: self.lidar_failsafe.count)
+    # The tour's progress and the mode arbiter's verdict, under the names the service and reports read.
+    visited = property(lambda self: self.progress.visited, lambda self, v: setattr(self.progress, "visited", v))
+    home_reached = property(lambda self: self.progress.home_reached)
+    completed = property(lambda self: self.progress.completed)
+    standing_down = property(lambda self: self.arbiter.standing_down)
 
     # ------------------------------------------------------------------ geometry helpers
     @property
     def remaining(self) -> list[int]:
-        seen = set(self.visited)
-        return [i for i in range(len(self.tps_xy)) if i not in seen]
+        return self.progress.remaining
 
     def _position(self, s: VehicleState) -> np.ndarray:
         return np.array([s.e_m, s.n_m], dtype=float)
@@ -299,22 +291,19 @@ class DecisionTask:
             for tp in visited_before(plan, s.mission_current):
                 if tp not in self.visited:
                     self.visited.append(tp)
-        self._last_mode = s.custom_mode
         self.mission.commanded_mode = s.custom_mode
         if s.custom_mode == PlaneMode.AUTO and s.mission_current:
             self.mission.auto_seq = s.mission_current
         blocked = plan is not None and route_blocked(
             np.vstack([self._position(s), plan.route_xy(s.mission_current or 1)]),
             [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles])
-        pilot = s.custom_mode in PILOT_MODES and s.custom_mode not in (PlaneMode.RTL, PlaneMode.LOITER)
         self.adopted = how if plan is not None else "unknown_mission"
         self.events.emit("adopted", how=self.adopted, items=len(items), mission_current=s.mission_current,
                          mode=mode_name(s.custom_mode), visited=[self.labels[i] for i in self.visited],
                          obstacles=len(restored), failsafe=self.failsafe)
-        if pilot:
-            self.standing_down = True  # a pilot flies: pathguard waits for AUTO, as after any takeover
-            self.events.emit("stand_down", mode=mode_name(s.custom_mode))
-        elif s.custom_mode == PlaneMode.GUIDED and self._detour_in_force(state):
+        if self.arbiter.adopt(s.custom_mode):
+            return  # a pilot flies: pathguard waits for AUTO, as after any takeover
+        if s.custom_mode == PlaneMode.GUIDED and self._detour_in_force(state):
             self._detour = {**state["detour"], "epoch": self.epoch}  # still the turn in force, should this run die too
             await self._resume_route("adopted GUIDED detour", self._detour_flown_on(state["detour"]))
         elif plan is None or blocked or s.custom_mode == PlaneMode.GUIDED:
@@ -417,102 +406,27 @@ class DecisionTask:
                 self.events.emit("error", where="on_tick", error=str(exc))
 
     # ------------------------------------------------------------------ progress and pilot
-    def _infer_progress(self, s: VehicleState) -> None:
-        """MISSION_ITEM_REACHED is sent once and lost if the link is down; MISSION_CURRENT moving on
-        within the same mission says the same, so TPs it passed count as reached."""
-        cur, plan = s.mission_current, self.plan
-        if cur is None or plan is None:
-            return
-        before = self._progress
-        self._progress = (id(plan), cur)
-        if before is None or before[0] != id(plan) or cur <= before[1]:
-            return
-        for seq in range(max(1, before[1]), cur):
-            leg = plan.role_of(seq)
-            if leg is not None and leg.role == "tp" and leg.tp not in self.visited:
-                self.visited.append(leg.tp)
-                self.events.emit("tp_reached", tp=self.labels[leg.tp], seq=seq, remaining=len(self.remaining),
-                                 inferred=True)
-
     def on_state(self, s: VehicleState) -> None:
         if s.custom_mode == PlaneMode.AUTO and s.mission_current:
             self.mission.auto_seq = s.mission_current
-        count = s.items_reached
-        if count != self._reached_count and s.last_item_reached is not None and self.plan is not None:
-            self._reached_count = count
-            leg = self.plan.role_of(s.last_item_reached)
-            if leg is not None and leg.role == "tp" and leg.tp not in self.visited:
-                self.visited.append(leg.tp)
-                self.events.emit("tp_reached", tp=self.labels[leg.tp], seq=s.last_item_reached,
-                                 remaining=len(self.remaining))
-            if leg is not None and leg.role == "temp":
-                self.events.emit("temporary_tp_reached", seq=s.last_item_reached)
-                later = self.plan.legs[s.last_item_reached:]
-                m = self.manoeuvre
-                if m is not None and m.kind == "turn" and not any(leg.role == "temp" for leg in later):
-                    self.manoeuvre = None  # past the obstacle: the next sighting is a new situation
-                    self.events.emit("manoeuvre_done", manoeuvre="turn", epoch=m.epoch)
-        if s.custom_mode == PlaneMode.AUTO or s.custom_mode == PlaneMode.RTL:
-            self._infer_progress(s)
-        self._on_link(s)
-        if s.custom_mode != self._last_mode:
-            self._on_mode(self._last_mode, s.custom_mode)
-            self._last_mode = s.custom_mode
-        if not self.remaining and s.home is not None and math.isfinite(s.e_m) and not self.home_reached \
-                and math.hypot(s.e_m, s.n_m) < HOME_REACHED_M:
-            self.home_reached = True
-            self.events.emit("home_reached", tps_visited=len(self.visited))
-            self.completed.set()
+        reached = self.progress.on_item_reached(s, self.plan)
+        m = self.manoeuvre
+        if reached is not None and m is not None and m.kind == "turn" \
+                and not any(leg.role == "temp" for leg in self.plan.legs[s.last_item_reached:]):
+            self.manoeuvre = None  # past the obstacle: the next sighting is a new situation
+            self.events.emit("manoeuvre_done", manoeuvre="turn", epoch=m.epoch)
+        self.progress.infer(s, self.plan)
+        self.arbiter.on_state(s)
+        self.progress.check_home(s)
 
-    def _on_link(self, s: VehicleState) -> None:
-        """Link loss, autopilot reboots and the link's mission re-verification, into the event log."""
-        if self._link_ok_seen is not None and s.link_ok != self._link_ok_seen:
-            self.events.emit("link_restored" if s.link_ok else "link_lost", age_s=round(min(s.link_age_s, 1e6), 2))
-        self._link_ok_seen = s.link_ok
-        reboots = getattr(self.vehicle, "reboots", 0)
-        if reboots != self._reboots_seen:
-            self._reboots_seen = reboots
-            self._reboot_resume = self.mission.auto_seq if self.plan is not None and self.remaining else None
-            self._cancel_flow()
-            self.manoeuvre = None
-            self.standing_down = False  # a mode the reboot chose is no pilot's
-            self.events.emit("autopilot_reboot", resume_seq=self._reboot_resume)
-        recoveries = getattr(self.vehicle, "recoveries", ())
-        for r in recoveries[self._recoveries_seen:]:
-            self.events.emit("mission_reverified", **r)
-        self._recoveries_seen = len(recoveries)
-
-    def _on_mode(self, before: int | None, after: int | None) -> None:
-        if after is None:
-            return
-        ours = after in (self.mission.commanded_mode, self.vehicle.commanded_mode)
-        self.events.emit("mode", mode=mode_name(after), by="pathguard" if ours else "other")
-        if self._reboot_resume is not None and after != PlaneMode.AUTO:
-            return  # the autopilot came back in its boot mode: no pilot took over
-        if after == PlaneMode.AUTO and self.standing_down:
-            self.standing_down = False
-            self.events.emit("resume", reason="AUTO re-entered")
-            return
-        # NAV_RETURN_TO_LAUNCH switches ArduPlane to RTL: at our mission's last legs the RTL is the mission's.
-        plan = self.plan
-        self._mission_rtl = after == PlaneMode.RTL and (not self.remaining or (
-            plan is not None and self.mission.auto_seq is not None and self.mission.auto_seq >= len(plan.legs) - 1))
-        if (after in PILOT_MODES and not ours and not self._mission_rtl
-                and before in (PlaneMode.AUTO, PlaneMode.GUIDED) and not self.standing_down):
-            self.standing_down = True
-            self._cancel_flow()
-            self.manoeuvre = None
-            self.events.emit("stand_down", mode=PlaneMode(after).name)
+    def _take_over(self) -> None:
+        """Control left pathguard (a pilot, an autopilot reboot): the flow and manoeuvre in force end."""
+        self._cancel_flow()
+        self.manoeuvre = None
 
     # ------------------------------------------------------------------ reflex + tactical + strategic
     def _flying(self, s: VehicleState) -> bool:
-        # The mission's own RTL home (every TP visited) is still our flight: an obstacle on the way is avoided.
-        modes = (PlaneMode.AUTO, PlaneMode.GUIDED, PlaneMode.RTL) if self._mission_rtl else (
-            PlaneMode.AUTO, PlaneMode.GUIDED)
-        if self.mission.link_loitered():  # parked by a failed upload, not by a pilot: still our flight
-            modes = (*modes, PlaneMode.LOITER)
-        return (not self.standing_down and self.plan is not None and s.armed and s.position_valid
-                and math.isfinite(s.e_m) and s.custom_mode in modes and s.alt_rel_m > 5.0)
+        return self.arbiter.flying(s)
 
     def _localize(self, sweep: Any, s: VehicleState) -> set[int]:
         """Obstacle ids the blocked horizontal sectors see; bumps the epoch for each new one."""
@@ -992,16 +906,16 @@ class DecisionTask:
 
     async def _resume_after_reboot(self, s: VehicleState) -> None:
         """After an autopilot reboot: once the link has the mission back on board and verified, AUTO again."""
-        seq = self._reboot_resume
+        seq = self.arbiter.reboot_resume
         if seq is None or not s.link_ok or not getattr(self.vehicle, "mission_on_vehicle_verified", False):
             return
         if not (s.armed and s.home is not None):
             return
-        self._reboot_resume = None
+        self.arbiter.reboot_resume = None
         try:
             await self.mission.resume_auto(seq)
         except Exception as exc:
-            self._reboot_resume = seq  # the autopilot is still starting: next tick
+            self.arbiter.reboot_resume = seq  # the autopilot is still starting: next tick
             log.warning("reboot_resume_failed", error=str(exc))
             return
         self.events.emit("resume", reason="autopilot rebooted", seq=seq)
