@@ -20,7 +20,6 @@ import contextlib
 import itertools
 import math
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -32,7 +31,7 @@ from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, rou
 from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.mode_arbiter import ModeArbiter
-from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
+from pathguard.decision.obstacle_map import ObstacleMap
 from pathguard.decision.progress import TourProgress
 from pathguard.decision.reflex import Reflex
 from pathguard.decision.reroute import Reroute, heading_vector, nearest_reachable, plan_reroute, side_of
@@ -44,6 +43,7 @@ from pathguard.decision.resume import (
     plan_to_state,
     visited_before,
 )
+from pathguard.decision.sightings import Sightings
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
@@ -59,12 +59,8 @@ log = get_logger("decision")
 TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the map's feed
 MIN_PASS_M = 3.0  # a TP closer than this to an obstacle's edge is reported: its keep-out is all but gone
 RESUME_TRIES = 3  # failed uploads after a climb before the aircraft is sent home
-MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
-COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
-TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
-HORIZONTAL_SECTORS = ("head", "left", "right")
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
 
@@ -132,16 +128,13 @@ class DecisionTask:
         self.replans = 0
         self._flow: asyncio.Task | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
-        self._told_obstacles: set[int] = set()  # obstacles an "obstacle" event has named
         self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
-        self._returns: dict[str, float] = {}  # each horizontal sector's return at the last map tick
-        self._head_obstacle: int | None = None  # the obstacle the head sector localized last
-        self._mapped_by: dict[int, str] = {}  # the sector whose returns first mapped each obstacle
-        self._track: deque[tuple[float, float, float]] = deque()  # (t, e, n) over the last COURSE_WINDOW_S
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
         self._untold: list[tuple[str, dict[str, Any]]] = []  # events held back until the reflex is out
+        self.sightings = Sightings(cfg.lidar, self.obstacles, events, self._open_epoch,
+                                   lambda kind, fields: self._untold.append((kind, fields)))
         self.adopted: str | None = None  # how a flight in progress was taken over at start-up
         # Writes snapshot() at once (the daemon's flight-state store; None: not kept): before a
         # reflex, so a restart an instant later knows the obstacle it turned for.
@@ -273,7 +266,7 @@ class DecisionTask:
         self.reroutes, self.replans = int(state.get("reroutes", 0)), int(state.get("replans", 0))
         restored = self.obstacles.restore(state.get("obstacles", []), self.reading_clock())
         self._answered = {o.id for o in restored}
-        self._told_obstacles = {o.id for o in restored}
+        self.sightings.told = {o.id for o in restored}
         self.failsafe = state.get("failsafe")
         plan, how = None, "no_state"
         for key in ("plan", "uploading"):
@@ -428,58 +421,9 @@ class DecisionTask:
     def _flying(self, s: VehicleState) -> bool:
         return self.arbiter.flying(s)
 
-    def _localize(self, sweep: Any, s: VehicleState) -> set[int]:
-        """Obstacle ids the blocked horizontal sectors see; bumps the epoch for each new one."""
-        ids, now = set(), self.reading_clock()
-        for name in HORIZONTAL_SECTORS:
-            sector = sweep[name]
-            if not (sector.blocked and sector.range_m is not None):
-                continue
-            obstacle, _ = self._hit(name, sector.range_m, s, now)
-            ids.add(obstacle.id)
-            if name == "head":
-                self._head_obstacle = obstacle.id
-            self._tell_obstacle(obstacle, name, sector.range_m)  # mapped before from passing returns: told now
-        return ids
-
-    def _hit(self, name: str, range_m: float, s: VehicleState, now: float) -> tuple[Any, bool]:
-        """Sector ``name``'s return, from the pose in ``s``, into the map: (obstacle, new)."""
-        sc = self.cfg.lidar.sectors[name]
-        ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
-        return self.obstacles.add_hit((s.e_m, s.n_m, s.alt_rel_m), ray, range_m, now)
-
-    def _tell_obstacle(self, obstacle: Any, sector: str, range_m: float, **why: Any) -> None:
-        """The first sighting that may steer names the obstacle (an "obstacle" event, once) and opens an epoch."""
-        if obstacle.id in self._told_obstacles:
-            return
-        self._told_obstacles.add(obstacle.id)
+    def _open_epoch(self) -> int:
         self.epoch += 1
-        self._untold.append(("obstacle", {"sector": sector, **why, "range_m": round(range_m, 2), "epoch": self.epoch,
-                                          **obstacle.as_dict()}))
-
-    def _map_returns(self, s: VehicleState, now: float) -> None:
-        """Every return the horizontal beams hold for two ticks feeds the map (at the tick's rate, as
-        ArduPilot's AP_OADatabase throttles its feed), blocked or not: a wall passed on the side is
-        mapped along its length, and a replan avoids what was seen, not only what was steered for.
-        One tick's return alone (a spike) is not mapped."""
-        sweep = self.reader.sweep
-        returns: dict[str, float] = {}
-        if not self._flying(s):
-            self._returns = returns
-            return
-        for name in HORIZONTAL_SECTORS:
-            sector = sweep[name]
-            if not sector.valid or sector.ground or sector.range_m is None or not math.isfinite(sector.range_m):
-                continue
-            returns[name] = sector.range_m
-            before = self._returns.get(name)
-            if before is None or abs(before - sector.range_m) > MAP_PERSIST_M:
-                continue
-            obstacle, new = self._hit(name, sector.range_m, s, now)
-            if new:
-                self._mapped_by[obstacle.id] = name
-                self.events.emit("obstacle_mapped", sector=name, range_m=round(sector.range_m, 2), **obstacle.as_dict())
-        self._returns = returns
+        return self.epoch
 
     def _tell(self) -> None:
         """Emit the events held back while a reflex was due (writing them costs ~0.2 ms each)."""
@@ -500,7 +444,7 @@ class DecisionTask:
 
     def _decide(self, sweep: Any, s: VehicleState) -> bool:
         """Start a reroute (or climb) flow for this sweep if it needs one; True if it did."""
-        ids = self._localize(sweep, s)
+        ids = self.sightings.localize(sweep, s, self.reading_clock())
         row = self.table.decide(sweep.blocked)
         urgent = ((sweep["head"].range_m or math.inf) < URGENT_FRACTION * self.cfg.lidar.block_range_m
                   and self._route_hits_obstacles(s, ids))
@@ -548,41 +492,21 @@ class DecisionTask:
         end = max(group.values(), key=lambda o: sign * float((np.array([o.x_m, o.y_m]) - pos) @ right) + o.radius_m)
         return (end.x_m, end.y_m, end.radius_m + safety)
 
-    def _course(self, s: VehicleState, now: float) -> np.ndarray | None:
-        """Unit vector of the track over the ground (from the last second's positions): in a crosswind
-        the nose, and so the head beam, points up to asin(wind / airspeed) off where the aircraft goes."""
-        self._track.append((now, s.e_m, s.n_m))
-        while len(self._track) > 2 and now - self._track[0][0] > COURSE_WINDOW_S:
-            self._track.popleft()
-        _, e0, n0 = self._track[0]
-        d = np.array([s.e_m - e0, s.n_m - n0])
-        moved = float(np.hypot(*d))
-        return d / moved if moved > 2.0 else None
-
     def _check_track(self, s: VehicleState, now: float) -> None:
         """A mapped obstacle on the track ahead, inside the head's block distance, that no manoeuvre
         answers and the head beam has not blocked on (a crosswind's crab, a side beam's sighting): the
         same decision as a blocked head, Table 1 with the head bit set."""
-        course = self._course(s, now) if self._flying(s) and math.isfinite(s.e_m) else None
+        course = self.sightings.course(s, now) if self._flying(s) and math.isfinite(s.e_m) else None
         if course is None or self.manoeuvre is not None or (self._flow is not None and not self._flow.done()):
             return
-        reach = self.reader.threshold_m("head")
-        pos = self._position(s)
-        for o in self.obstacles.obstacles:
-            if o.id in self._answered:
-                continue
-            v = np.array([o.x_m, o.y_m]) - pos
-            along, lateral = float(v @ course), abs(float(v[0] * course[1] - v[1] * course[0]))
-            if 0.0 < along - o.radius_m < reach and lateral < o.radius_m + TRACK_PASS_M:
-                sweep = self.reader.sweep
-                blocked = {**sweep.blocked, "head": True}
-                self._head_obstacle = o.id
-                # Told now, so the head's sighting of it later opens no new epoch under this flow.
-                self._tell_obstacle(o, self._mapped_by.get(o.id, "track"), along - o.radius_m, trigger="track")
-                self._start_flow(self.table.decide(blocked), {o.id}, sweep, s, trigger="track",
-                                 obstacle=o.id, along_m=round(along - o.radius_m, 1))
-                self._tell()
-                return
+        found = self.sightings.on_track(s, course, self.reader.threshold_m("head"), self._answered)
+        if found is None:
+            return
+        obstacle, edge_m = found
+        sweep = self.reader.sweep
+        self._start_flow(self.table.decide({**sweep.blocked, "head": True}), {obstacle.id}, sweep, s,
+                         trigger="track", obstacle=obstacle.id, along_m=round(edge_m, 1))
+        self._tell()
 
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
@@ -627,7 +551,7 @@ class DecisionTask:
             return
         # The detour is round what blocks the heading; a side beam's obstacle (a wall beside) is only kept out.
         seen = [o for o in self.obstacles.obstacles if o.id in ids]
-        obstacle = next((o for o in seen if o.id == self._head_obstacle), None) or max(
+        obstacle = next((o for o in seen if o.id == self.sightings.head_obstacle), None) or max(
             seen, key=lambda o: o.n_hits, default=None)
         if obstacle is None:
             return
@@ -832,7 +756,7 @@ class DecisionTask:
         now = self.reading_clock()
         for gone in self.obstacles.expire(now):
             self.events.emit("obstacle_forgotten", id=gone.id)
-        self._map_returns(s, now)
+        self.sightings.map_returns(self.reader.sweep, s, now, flying=self._flying(s))
         self._check_track(s, now)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))

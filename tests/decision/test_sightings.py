@@ -1,0 +1,79 @@
+"""What the beams see, into the obstacle map: a blocked sweep names each obstacle once and opens an
+epoch for it; returns are mapped only when held for two ticks and only in flight; a mapped obstacle
+on the track ahead within the block distance is found, one behind or already answered is not."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pathguard.configuration import Config
+from pathguard.decision.obstacle_map import ObstacleMap
+from pathguard.decision.sightings import Sightings
+from pathguard.link.state import VehicleState
+from pathguard.report.events import EventLog
+from pathguard.sensing.sweep import SectorState, SensorHealth, Sweep
+
+NORTH = VehicleState(e_m=0.0, n_m=0.0, alt_rel_m=50.0, heading_deg=0.0, roll_deg=0.0, pitch_deg=0.0)
+HEALTH = SensorHealth(True, True, 500.0, 0.0, {}, 0, ())
+
+
+def sweep(**ranges: float | None) -> Sweep:
+    """A sweep with the given sectors' returns, blocked inside 40 m."""
+    sectors = {name: SectorState(name, ranges.get(name), 0.0, True, (ranges.get(name) or 1e9) < 40.0)
+               for name in ("head", "left", "right", "up", "down")}
+    return Sweep(1, 0.0, 0.0, sectors, HEALTH)
+
+
+class Rig:
+    def __init__(self) -> None:
+        self.events, self.epoch, self.held = EventLog(), 0, []
+        self.map = ObstacleMap()
+        self.sightings = Sightings(Config().lidar, self.map, self.events, self._open, lambda k, f: self.held.append(k))
+
+    def _open(self) -> int:
+        self.epoch += 1
+        return self.epoch
+
+
+def test_a_blocked_head_names_its_obstacle_once_and_opens_one_epoch() -> None:
+    rig = Rig()
+    ids = rig.sightings.localize(sweep(head=30.0), NORTH, 0.0)
+    again = rig.sightings.localize(sweep(head=29.0), NORTH, 0.1)
+    assert ids == again and 1 == len(ids)
+    assert 1 == rig.epoch and ["obstacle"] == rig.held  # held for after the reflex, not emitted
+    assert [] == rig.events.of_kind("obstacle")
+    assert next(iter(ids)) == rig.sightings.head_obstacle
+    (o,) = rig.map.obstacles
+    assert abs(o.y_m - 30.0) < o.radius_m + 1.0  # straight ahead, north
+
+
+def test_returns_are_mapped_when_held_two_ticks_in_flight_only() -> None:
+    rig = Rig()
+    rig.sightings.map_returns(sweep(left=60.0), NORTH, 0.0, flying=True)
+    assert not rig.map.obstacles  # one tick's return alone may be a spike
+    rig.sightings.map_returns(sweep(left=61.0), NORTH, 0.1, flying=True)
+    assert 1 == len(rig.map.obstacles) and 1 == len(rig.events.of_kind("obstacle_mapped"))
+    assert 0 == rig.epoch  # mapped, not told: nothing steers for it yet
+    ground = Rig()
+    ground.sightings.map_returns(sweep(left=60.0), NORTH, 0.0, flying=False)
+    ground.sightings.map_returns(sweep(left=60.0), NORTH, 0.1, flying=False)
+    assert not ground.map.obstacles
+
+
+def test_a_mapped_obstacle_on_the_track_ahead_is_found_within_reach() -> None:
+    rig = Rig()
+    rig.sightings.map_returns(sweep(left=60.0), NORTH, 0.0, flying=True)
+    rig.sightings.map_returns(sweep(left=60.0), NORTH, 0.1, flying=True)
+    (o,) = rig.map.obstacles
+    course = np.array([0.0, 0.0])
+    for t, n in ((0.0, 0.0), (0.5, 5.0), (1.0, 10.0)):  # the track over the ground: north
+        course = rig.sightings.course(VehicleState(e_m=0.0, n_m=n), t)
+    assert course is not None and np.allclose([0.0, 1.0], course)
+    assert rig.sightings.on_track(NORTH, course, 100.0, set()) is None  # abeam, not ahead
+    # The left beam looks 45 degrees off the nose: the track turned north-west runs into what it mapped.
+    north_west = np.array([-1.0, 1.0]) / np.sqrt(2.0)
+    found = rig.sightings.on_track(NORTH, north_west, 100.0, set())
+    assert found is not None and found[0].id == o.id and 0.0 < found[1] < 60.0
+    assert rig.sightings.on_track(NORTH, north_west, 100.0, {o.id}) is None  # answered already
+    assert rig.sightings.on_track(NORTH, north_west, 20.0, set()) is None  # beyond the block distance
+    assert 1 == rig.epoch and ["obstacle"] == rig.held
