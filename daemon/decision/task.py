@@ -43,6 +43,7 @@ from pathguard.decision.resume import (
     plan_to_state,
     visited_before,
 )
+from pathguard.decision.route_legs import RouteLegs
 from pathguard.decision.sightings import Sightings
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
@@ -57,7 +58,6 @@ from pathguard.report.stats import percentiles_ms
 log = get_logger("decision")
 
 TICK_S = 0.1  # housekeeping period: progress, failsafes, climb recovery, the map's feed
-MIN_PASS_M = 3.0  # a TP closer than this to an obstacle's edge is reported: its keep-out is all but gone
 RESUME_TRIES = 3  # failed uploads after a climb before the aircraft is sent home
 URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-triggers even mid-manoeuvre
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
@@ -114,6 +114,7 @@ class DecisionTask:
         self.autostart = autostart
         self.table = DecisionTable(cfg.avoidance.table)
         self.obstacles = ObstacleMap(ttl_s=cfg.avoidance.obstacle_ttl_s)
+        self.legs = RouteLegs(cfg, self.tps_xy, self.obstacles, events)
         self.mission = MissionOwner(cfg, vehicle, events)  # the only one that changes the mission on board
         self.lidar_failsafe = LidarFailsafe(cfg, self.mission, vehicle, events, reading_clock)
         self.initial_plan: RoutePlan | None = None
@@ -128,7 +129,6 @@ class DecisionTask:
         self.replans = 0
         self._flow: asyncio.Task | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
-        self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
@@ -151,7 +151,7 @@ class DecisionTask:
     @cfg.setter
     def cfg(self, cfg: Config) -> None:
         """A reloaded config (SIGHUP) reaches every part: the failsafe's action and raise are live settings."""
-        self._cfg = self.mission.cfg = self.lidar_failsafe.cfg = self.reflex.cfg = cfg
+        self._cfg = self.mission.cfg = self.lidar_failsafe.cfg = self.reflex.cfg = self.legs.cfg = cfg
 
     # The mission owner's state, under the names the decision layers use.
     plan = property(lambda self: self.mission.plan, lambda self, v: setattr(self.mission, "plan", v))
@@ -172,28 +172,6 @@ class DecisionTask:
 
     def _position(self, s: VehicleState) -> np.ndarray:
         return np.array([s.e_m, s.n_m], dtype=float)
-
-    def _circles(self, keep_clear: np.ndarray) -> list[tuple[float, float, float]]:
-        """Inflated obstacles, narrowed where a point we must fly to lies in the margin (the planner cannot
-        route to a point inside a circle); a point within ``MIN_PASS_M`` of an obstacle itself is reported once."""
-        out = []
-        # A waypoint counts as reached acceptance_radius_m before it, so detours are that much wider.
-        margin = self.cfg.avoidance.safety_radius_m + self.cfg.mission.acceptance_radius_m
-        for o in self.obstacles.obstacles:
-            r = o.radius_m + margin
-            if len(keep_clear):
-                d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
-                nearest = float(np.min(d))
-                r = min(r, nearest - 1.0)
-                if nearest - 1.0 < o.radius_m + MIN_PASS_M:
-                    key = (o.id, int(np.argmin(d)))
-                    if key not in self._inside_told:
-                        self._inside_told.add(key)
-                        self.events.emit("point_inside_obstacle", obstacle=o.id, distance_m=round(nearest, 1),
-                                         radius_m=round(o.radius_m, 1))
-            if r > 1.0:
-                out.append((o.x_m, o.y_m, r))
-        return out
 
     # ------------------------------------------------------------------ start-up
     async def start_mission(self) -> None:
@@ -338,8 +316,8 @@ class DecisionTask:
         ahead = [p for p in np.asarray(detour["temporary"], dtype=float).reshape(-1, 2)
                  if float((p - pos) @ heading_vector(s.heading_deg)) > 0.0]
         rr = Reroute(detour["side"], np.array(ahead) if ahead else pos[None, :], remaining.index(detour["next_tp"]))
-        legs = self._detour_legs(rr, remaining) if ahead else self._hop_legs(pos, detour["next_tp"])
-        return self._nn_legs(rr, remaining, legs)
+        legs = self.legs.detour(rr, remaining) if ahead else self.legs.hop(pos, detour["next_tp"])
+        return self.legs.nn_on(rr, remaining, legs)
 
     async def _resume_route(self, reason: str, legs: list[Leg] | None = None) -> None:
         """Nearest neighbour from where the aircraft is over the remaining TPs to Home, round every
@@ -347,11 +325,7 @@ class DecisionTask:
         s = self.vehicle.state
         remaining = self.remaining
         if legs is None:
-            points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
-            route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
-                               obstacles=self._circles(points))
-            legs = legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
-                                   {k + 1: tp for k, tp in enumerate(remaining)})
+            legs = self.legs.nn_from(self._position(s), remaining)
         alt = None
         if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
             alt = self.lidar_failsafe.raised_alt_m
@@ -452,7 +426,7 @@ class DecisionTask:
             return False  # the manoeuvre in force already answers this obstacle
         if self.manoeuvre is None and not ids - self._answered and not urgent:
             route = np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)])
-            if not route_blocked(route, self._circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
+            if not route_blocked(route, self.legs.circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
                 return False  # the route in force already passes it
         self._start_flow(row, ids, sweep, s)
         return True
@@ -580,11 +554,12 @@ class DecisionTask:
         worker_job = None
         try:
             reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell)
-            detour = self._detour_legs(rr, remaining) if remaining else []
+            detour = self.legs.detour(rr, remaining) if remaining else []
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
-            nn_plan = self._nn_plan(epoch, rr, remaining, detour) if remaining else RoutePlan(epoch, "nn", tuple(
-                self.mission.framed([Leg("temp", tuple(p)) for p in rr.temporary_xy], takeoff=False)))
+            nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else [
+                Leg("temp", tuple(p)) for p in rr.temporary_xy]
+            nn_plan = RoutePlan(epoch, "nn", tuple(self.mission.framed(nn_legs, takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
             self.mission.pending, self.mission.pending_try_t = (nn_plan, 1), time.monotonic()
             try:
@@ -664,49 +639,14 @@ class DecisionTask:
             self.mission.pending = None
             await self.mission.keep_place(plan, plan)
 
-    def _from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
-        """Points of the route after the detour: the NN's next TP first, the other TPs, Home last."""
-        first = remaining[rr.next_tp]
-        rest = [tp for tp in remaining if tp != first]
-        order = [first, *rest]
-        return np.vstack([self.tps_xy[order], np.zeros((1, 2))]), order
-
-    def _detour_legs(self, rr: Any, remaining: list[int]) -> list[Leg]:
-        """Temporary TP 1, temporary TP 2 and any detour points from there to the next TP."""
-        temp = rr.temporary_xy
-        return [Leg("temp", tuple(p)) for p in temp] + self._hop_legs(temp[-1], remaining[rr.next_tp])
-
-    def _hop_legs(self, from_xy: np.ndarray, tp: int) -> list[Leg]:
-        """The detour points from ``from_xy`` to TP ``tp`` round every known obstacle (none if the leg is clear)."""
-        pair = np.vstack([np.asarray(from_xy, dtype=float)[None, :], self.tps_xy[tp][None, :]])
-        circles = self._circles(pair)
-        if not circles:
-            return []
-        hop = plan_route(pair, start=0, end=1, closed=False, algorithm="nn", obstacles=circles)
-        return [Leg("detour", tuple(p)) for p, i in zip(hop.waypoints_xy, hop.point_index, strict=True) if i < 0]
-
-    def _route_legs(self, xy: np.ndarray, index: np.ndarray, order: list[int]) -> list[Leg]:
-        tp_of_point = {k: tp for k, tp in enumerate(order)}
-        return legs_from_route(xy[:-1], index[:-1], tp_of_point)
-
-    def _nn_legs(self, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg]:
-        """``detour``, then nearest neighbour from the TP it commits to over the rest, round every known obstacle."""
-        points, order = self._from_next_tp(rr, remaining)
-        route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
-                           obstacles=self._circles(points))
-        return detour + self._route_legs(route.waypoints_xy, route.point_index, order)
-
-    def _nn_plan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> RoutePlan:
-        return RoutePlan(epoch, "nn", tuple(self.mission.framed(self._nn_legs(rr, remaining, detour), takeoff=False)))
-
     async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the
         new route begins at TP 11), run in the worker process. A worker that died or hung has been
         restarted by then: the same situation is asked once more, so the NN detour is not left to
         stand until the next obstacle."""
-        points, order = self._from_next_tp(rr, remaining)
+        points, order = self.legs.from_next_tp(rr, remaining)
         job = PlanJob(epoch=epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
-                      closed=False, obstacles=self._circles(points), deadline_s=self.cfg.planner.deadline_s,
+                      closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="sga", seed=self.cfg.planner.seed, params=sga_params_from_config(self.cfg.planner),
                       hang_s=self.worker_hang_s, slow_s=self.worker_slow_s)
         self.worker_hang_s = self.worker_slow_s = 0.0
@@ -730,7 +670,7 @@ class DecisionTask:
             return None
         self.events.emit("replan", epoch=epoch, ms=round(result.ms, 1), length_m=round(result.length_m, 1),
                          order=[self.labels[order[i]] for i in result.order[:-1]])
-        legs = self._route_legs(np.array(result.waypoints_xy), np.array(result.point_index), order)
+        legs = self.legs.of_route(np.array(result.waypoints_xy), np.array(result.point_index), order)
         return detour + legs
 
     async def _climb(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,

@@ -1,0 +1,90 @@
+"""The legs of a reroute, built round every known obstacle: the detour (temporary TPs, then the hop
+to the TP it commits to), nearest neighbour on from that TP to Home, and nearest neighbour from
+wherever the aircraft is. Each obstacle is a circle inflated by the safety radius plus the
+acceptance radius (a waypoint counts as reached that far before it, so detours are that much wider),
+narrowed where a point the route must reach lies in the margin (the planner cannot route to a point
+inside a circle); a point within ``MIN_PASS_M`` of an obstacle itself is reported once.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pathguard.configuration import Config
+from pathguard.decision.active_route import Leg, legs_from_route
+from pathguard.decision.obstacle_map import ObstacleMap
+from pathguard.planning import plan_route
+
+MIN_PASS_M = 3.0  # a TP closer than this to an obstacle's edge is reported: its keep-out is all but gone
+
+
+class RouteLegs:
+    """Legs over ``tps_xy`` (Home at the origin) round what ``obstacles`` holds, sized by ``cfg``."""
+
+    def __init__(self, cfg: Config, tps_xy: np.ndarray, obstacles: ObstacleMap, events: Any) -> None:
+        self.cfg = cfg
+        self.tps_xy = tps_xy
+        self.obstacles = obstacles
+        self.events = events
+        self._inside_told: set[tuple[int, int]] = set()  # (obstacle, point) pairs reported inside an obstacle
+
+    def circles(self, keep_clear: np.ndarray) -> list[tuple[float, float, float]]:
+        """The known obstacles as (x, y, radius) keep-outs that leave every point of ``keep_clear`` outside."""
+        out = []
+        margin = self.cfg.avoidance.safety_radius_m + self.cfg.mission.acceptance_radius_m
+        for o in self.obstacles.obstacles:
+            r = o.radius_m + margin
+            if len(keep_clear):
+                d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
+                nearest = float(np.min(d))
+                r = min(r, nearest - 1.0)
+                if nearest - 1.0 < o.radius_m + MIN_PASS_M:
+                    key = (o.id, int(np.argmin(d)))
+                    if key not in self._inside_told:
+                        self._inside_told.add(key)
+                        self.events.emit("point_inside_obstacle", obstacle=o.id, distance_m=round(nearest, 1),
+                                         radius_m=round(o.radius_m, 1))
+            if r > 1.0:
+                out.append((o.x_m, o.y_m, r))
+        return out
+
+    def from_next_tp(self, rr: Any, remaining: list[int]) -> tuple[np.ndarray, list[int]]:
+        """Points of the route after the detour: the reroute's next TP first, the other TPs, Home last."""
+        first = remaining[rr.next_tp]
+        order = [first, *(tp for tp in remaining if tp != first)]
+        return np.vstack([self.tps_xy[order], np.zeros((1, 2))]), order
+
+    def detour(self, rr: Any, remaining: list[int]) -> list[Leg]:
+        """Temporary TP 1, temporary TP 2 and any detour points from there to the next TP."""
+        temp = rr.temporary_xy
+        return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], remaining[rr.next_tp])
+
+    def hop(self, from_xy: np.ndarray, tp: int) -> list[Leg]:
+        """The detour points from ``from_xy`` to TP ``tp`` round every known obstacle (none if the leg is clear)."""
+        pair = np.vstack([np.asarray(from_xy, dtype=float)[None, :], self.tps_xy[tp][None, :]])
+        circles = self.circles(pair)
+        if not circles:
+            return []
+        hop = plan_route(pair, start=0, end=1, closed=False, algorithm="nn", obstacles=circles)
+        return [Leg("detour", tuple(p)) for p, i in zip(hop.waypoints_xy, hop.point_index, strict=True) if i < 0]
+
+    def of_route(self, xy: np.ndarray, index: np.ndarray, order: list[int]) -> list[Leg]:
+        """A route over ``from_next_tp``'s points (its waypoints and their point index) as legs, Home left off."""
+        return legs_from_route(xy[:-1], index[:-1], dict(enumerate(order)))
+
+    def nn_on(self, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg]:
+        """``detour``, then nearest neighbour from the TP it commits to over the rest, round every known obstacle."""
+        points, order = self.from_next_tp(rr, remaining)
+        route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
+                           obstacles=self.circles(points))
+        return detour + self.of_route(route.waypoints_xy, route.point_index, order)
+
+    def nn_from(self, pos: np.ndarray, remaining: list[int]) -> list[Leg]:
+        """Nearest neighbour from ``pos`` over the remaining TPs to Home, round every known obstacle."""
+        points = np.vstack([np.asarray(pos, dtype=float)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
+                           obstacles=self.circles(points))
+        return legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
+                               {k + 1: tp for k, tp in enumerate(remaining)})

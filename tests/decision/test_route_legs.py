@@ -1,0 +1,66 @@
+"""A reroute's legs round every known obstacle: the hop to the committed TP clears the inflated
+obstacle, a TP inside an obstacle's margin narrows it (and one nearly inside it is reported once),
+and nearest neighbour on from the committed TP flies that TP first."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from pathguard.configuration import Config
+from pathguard.decision.obstacle_map import ObstacleMap
+from pathguard.decision.reroute import Reroute
+from pathguard.decision.route_legs import RouteLegs
+from pathguard.report.events import EventLog
+
+TPS = np.array([[0.0, 400.0], [300.0, 400.0], [300.0, 0.0]])
+
+
+def with_obstacles(*circles: tuple[float, float, float]) -> tuple[RouteLegs, EventLog]:
+    obstacles, events = ObstacleMap(), EventLog()
+    obstacles.restore([{"id": i, "x_m": x, "y_m": y, "radius_m": r, "base_m": 0.0, "top_m": 150.0}
+                       for i, (x, y, r) in enumerate(circles, start=1)], 0.0)
+    return RouteLegs(Config(), TPS, obstacles, events), events
+
+
+def clearance(points: np.ndarray, x: float, y: float) -> float:
+    """The least distance of the polyline through ``points`` (sampled every metre) from (x, y)."""
+    out = np.inf
+    for a, b in itertools.pairwise(points):
+        k = max(2, int(np.hypot(*(b - a))) + 1)
+        line = a + np.linspace(0.0, 1.0, k)[:, None] * (b - a)
+        out = min(out, float(np.min(np.hypot(line[:, 0] - x, line[:, 1] - y))))
+    return out
+
+
+def test_the_hop_to_the_tp_goes_round_the_obstacle_and_a_clear_leg_has_none() -> None:
+    legs, _ = with_obstacles((0.0, 200.0, 10.0))
+    start = np.array([0.0, 0.0])
+    hop = legs.hop(start, 0)
+    assert hop and all("detour" == leg.role for leg in hop)
+    path = np.vstack([start, [leg.xy for leg in hop], TPS[0]])
+    cfg = Config()
+    assert clearance(path, 0.0, 200.0) >= 10.0 + cfg.avoidance.safety_radius_m - 0.5
+    assert [] == legs.hop(np.array([300.0, 200.0]), 2)  # nothing between: straight there
+
+
+def test_a_tp_inside_an_obstacles_margin_narrows_it_and_one_nearly_inside_is_reported_once() -> None:
+    legs, events = with_obstacles((0.0, 380.0, 10.0), (300.0, 200.0, 10.0))
+    (near_tp, other) = legs.circles(TPS)
+    assert near_tp[2] < 20.0 - 1.0 + 1e-9  # shrunk to leave TP1 (20 m away) outside
+    cfg = Config()
+    assert other[2] == 10.0 + cfg.avoidance.safety_radius_m + cfg.mission.acceptance_radius_m
+    assert [] == events.of_kind("point_inside_obstacle")  # 10 m of margin left round TP1: not reported
+    close, events = with_obstacles((0.0, 388.0, 10.0))
+    close.circles(TPS)
+    close.circles(TPS)
+    assert 1 == len(events.of_kind("point_inside_obstacle"))
+
+
+def test_nearest_neighbour_on_flies_the_committed_tp_first() -> None:
+    legs, _ = with_obstacles()
+    rr = Reroute("right", np.array([[50.0, 100.0]]), next_tp=2)  # committed to TP3 of the three remaining
+    route = legs.nn_on(rr, [0, 1, 2], legs.detour(rr, [0, 1, 2]))
+    assert ["temp", "tp", "tp", "tp"] == [leg.role for leg in route]
+    assert [2, 1, 0] == [leg.tp for leg in route if leg.role == "tp"]
