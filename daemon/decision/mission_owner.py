@@ -5,7 +5,8 @@ A plan becomes the plan in force only once the autopilot holds it verified; a pl
 epoch than the newest situation is never made to fly; an upload that fails while the link had to
 park the aircraft in LOITER is kept as pending, retried by the decision task's tick, and AUTO is
 resumed at the item that was being flown. Which item that is survives a change of numbering (a
-takeoff item more or less) through ``seq_in``.
+takeoff item more or less) through ``seq_in``. A mission the link finds changed on board after a
+link loss or an autopilot reboot (``Vehicle.recoveries``) is mended here: the plan in force again.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from pathguard.decision.active_route import Leg, RoutePlan
 from pathguard.link.missions import build_mission_items, with_home_passes
 from pathguard.link.state import PlaneMode
 from pathguard.report.events import EventLog
+
+RESTORE_RETRY_S = 1.0  # wall seconds between uploads of the plan in force over a changed mission
 
 
 class MissionOwner:
@@ -34,6 +37,10 @@ class MissionOwner:
         self.pending_try_t = 0.0
         self.uploads: dict[str, int] = {}  # upload outcomes, counted
         self.upload_retries = 0
+        self._recoveries_seen = 0  # the link's re-verifications already looked at
+        self._restore_due: str | None = None  # the cause of a change on board still to mend
+        self._restore_try_t = -RESTORE_RETRY_S
+        self._activating = 0  # uploads under way (a restore must not supersede a newer plan's)
         self.commanded_mode: int | None = None  # the last mode pathguard put the aircraft in
         self.auto_seq: int | None = None  # the last mission item seen current in AUTO
 
@@ -63,6 +70,13 @@ class MissionOwner:
     # ------------------------------------------------------------------ the mission on board
     async def activate(self, plan: RoutePlan, *, takeoff: bool = False) -> bool:
         """Upload and verify ``plan``; it becomes the plan in force only once verified."""
+        self._activating += 1
+        try:
+            return await self._activate(plan, takeoff)
+        finally:
+            self._activating -= 1
+
+    async def _activate(self, plan: RoutePlan, takeoff: bool) -> bool:
         items = self.items(list(plan.legs), takeoff=takeoff)
         self.uploading = plan  # persisted: a restart during the upload recognises this mission on board
         for attempt in (1, 2):
@@ -85,6 +99,31 @@ class MissionOwner:
             self.pending, self.pending_try_t = (plan, seq), time.monotonic()
             self.events.emit("upload_failed_loiter", source=plan.source, epoch=plan.epoch, resume_seq=seq)
         return False
+
+    async def restore_changed(self) -> bool:
+        """The link re-verified the mission on board after a link loss or a reboot and found it changed
+        (or could not read it): the plan in force uploaded again (every RESTORE_RETRY_S until it
+        verifies), unless a newer plan is on its way up or has put a verified mission there meanwhile.
+        True when it went back verified now."""
+        recoveries = list(getattr(self.vehicle, "recoveries", ()))
+        for r in recoveries[self._recoveries_seen:]:
+            if r.get("outcome") in ("changed", "download_failed"):
+                self._restore_due = r.get("cause", "link")
+        self._recoveries_seen = len(recoveries)
+        if self._restore_due is None or self._activating or self.pending:
+            return False  # nothing to mend, or a newer plan is on its way up: looked at again next tick
+        if self.vehicle.mission_on_vehicle_verified or self.plan is None:
+            self._restore_due = None  # put right meanwhile
+            return False
+        if time.monotonic() - self._restore_try_t < RESTORE_RETRY_S:
+            return False
+        self._restore_try_t = time.monotonic()
+        ok = await self.activate(replace(self.plan, epoch=self.epoch))
+        self.events.emit("mission_restored", cause=self._restore_due, verified=ok, source=self.plan.source,
+                         epoch=self.epoch)
+        if ok:
+            self._restore_due = None
+        return ok
 
     def link_loitered(self) -> bool:
         """Is the aircraft in (or going to) the LOITER the link chose after a failed upload?"""

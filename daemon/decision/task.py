@@ -700,6 +700,7 @@ class DecisionTask:
         self._check_track(s, now)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
+        await self.mission.restore_changed()
         await self._retry_pending(s)
         await self._resume_after_reboot(s)
         m = self.manoeuvre

@@ -108,7 +108,8 @@ class Vehicle:
     """Async facade over one autopilot link: ``async with Vehicle(cfg.autopilot, cfg.mission) as v:``.
 
     One instance is one link for the daemon's lifetime: link losses and autopilot reboots are
-    recovered inside (streams asked for again, mission re-verified), never by a new instance.
+    recovered inside (streams asked for again, the mission on board re-verified and a change
+    reported in ``recoveries``, for the mission's owner to mend), never by a new instance.
     State: ``state`` / ``state_changed()`` / ``states()`` / ``wait_ready()`` / ``wait_for()``.
     Missions: ``upload_mission`` (verified, superseding), ``verify_mission``, ``download_mission``,
     ``set_current_item``, ``start_mission``, ``resume_auto``. Reroutes: ``reposition``,
@@ -595,10 +596,9 @@ class Vehicle:
             # A newer upload started meanwhile: it, not the mission from before, is what must fly.
             self.recoveries.append({"cause": cause, "outcome": "superseded", "items": len(got)})
         else:
+            # Reported, not mended: the mission owner decides what goes on board (the plan in force).
             log.warning("mission_changed_while_away", mismatches=[str(d) for d in diffs[:5]])
-            result = await self.upload_mission(list(want))
-            self.recoveries.append({"cause": cause, "outcome": "reuploaded" if result.verified else result.outcome,
-                                    "items": len(want), "found": len(got)})
+            self.recoveries.append({"cause": cause, "outcome": "changed", "items": len(want), "found": len(got)})
 
     # ------------------------------------------------------------------ streams and params
     async def _request_streams(self) -> None:

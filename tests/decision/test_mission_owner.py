@@ -112,6 +112,28 @@ async def test_a_failed_upload_that_the_link_answered_with_loiter_is_kept_to_ret
     assert owner.pending is not None and (new, 2) == owner.pending
 
 
+async def test_a_mission_the_link_finds_changed_after_a_reboot_is_put_back_by_the_owner(sim_rig: Rig) -> None:
+    """The autopilot reboots and loses its mission: the link reports the change, and the owner (alone)
+    uploads the plan in force again, verified; with nothing new reported it uploads nothing."""
+    v, sim = sim_rig.vehicle, sim_rig.sim
+    await v.wait_ready()
+    events = EventLog()
+    owner = MissionOwner(Config(), v, events)
+    plan = tour(owner, 0, takeoff=False)
+    assert await owner.activate(plan)
+    assert not await owner.restore_changed()  # nothing reported: nothing to mend
+    sim.reboot(down_s=2.5)
+    await v.wait_for(lambda _s: bool(v.recoveries), 12.0, "mission re-verified after the reboot")
+    assert 1 == v.reboots
+    assert "changed" == v.recoveries[-1]["outcome"] and not v.mission_on_vehicle_verified
+    assert await owner.restore_changed()
+    assert v.mission_on_vehicle_verified and owner.plan.legs == plan.legs
+    assert len(owner.items(list(plan.legs), takeoff=False)) == len(sim.mission_items())
+    assert [("reboot", True)] == [(e["cause"], e["verified"]) for e in events.of_kind("mission_restored")]
+    assert not await owner.restore_changed()  # mended: not uploaded again
+    assert 2 == events.counts["upload"]
+
+
 def test_in_the_daemon_only_the_mission_owner_changes_the_mission_on_board() -> None:
     """No daemon module but the mission owner (and the link it drives) uploads, sets the current item
     or switches to AUTO; the CLI's `pathguard upload` and the link bench are tools of their own."""

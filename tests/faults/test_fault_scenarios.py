@@ -95,7 +95,9 @@ async def test_autopilot_reboot_is_detected_and_the_mission_restored(tmp_path):
     summary, h = await fly("autopilot_reboot", tmp_path)
     flown_ok(summary)
     assert 1 == summary["link"]["reboots"]
-    assert "reuploaded" == h.of_kind("mission_reverified")[0]["outcome"]
+    assert "changed" == h.of_kind("mission_reverified")[0]["outcome"]  # found by the link ...
+    restored = h.of_kind("mission_restored")  # ... mended by the mission owner: the plan in force again
+    assert restored and restored[-1]["verified"] and "reboot" == restored[-1]["cause"]
     assert "autopilot rebooted" == h.of_kind("resume")[0]["reason"]
     assert not h.of_kind("stand_down")
     same_mission_on_board(h)

@@ -34,8 +34,9 @@ async def test_link_dropped_for_5_s_is_reported_and_recovered(sim_rig: Rig) -> N
     assert v.state.position_age_s < 0.5
 
 
-async def test_reboot_loses_streams_and_mission_which_come_back(sim_rig: Rig) -> None:
-    """After an autopilot reboot the streams are asked for again and the verified mission is restored."""
+async def test_reboot_loses_streams_and_mission_the_link_reports(sim_rig: Rig) -> None:
+    """After an autopilot reboot the streams are asked for again and the lost mission is found and
+    reported (``recoveries``), not mended: what goes on board is the mission owner's to decide."""
     v, sim = sim_rig.vehicle, sim_rig.sim
     await v.wait_ready()
     items = build_mission_items([(0.0, 300.0), (300.0, 300.0), (300.0, 0.0)], MissionConfig(), v.frame)
@@ -44,12 +45,13 @@ async def test_reboot_loses_streams_and_mission_which_come_back(sim_rig: Rig) ->
         sim.reboot(down_s=2.5)
         await v.wait_for(lambda s: not s.link_ok, 4.0, "link loss")
         await v.wait_for(lambda s: s.link_ok, 6.0, "link restored")
-        assert await sim.async_wait_until(lambda _t: len(sim.mission_items()) == len(items), 8.0)
         await v.wait_for(lambda s: s.position_age_s < 0.3, 5.0, "position stream")
-        await v.wait_for(lambda _s: v.mission_on_vehicle_verified, 5.0, "mission verified again")
-    names = events(logs)
-    assert "mission_changed_while_away" in names
-    assert [(it.x, it.y) for it in items[1:]] == [(it.x, it.y) for it in sim.mission_items()[1:]]
+        await v.wait_for(lambda _s: bool(v.recoveries), 8.0, "mission re-verified")
+    assert "mission_changed_while_away" in events(logs)
+    assert [{"cause": "reboot", "outcome": "changed"}] == [{k: r[k] for k in ("cause", "outcome")}
+                                                          for r in v.recoveries]
+    assert not v.mission_on_vehicle_verified
+    assert len(sim.mission_items()) < len(items)  # nothing uploaded behind the owner's back
 
 
 async def test_gcs_loss_still_triggers_failsafe_while_pathguard_runs(sim_rig: Rig) -> None:
