@@ -65,14 +65,15 @@ def with_pose_telemetry(cfg: Config) -> Config:
 
 
 def make_lidar(cfg: Config, vehicle_state: Callable[[], Any], reading_clock: Callable[[], float] = time.monotonic,
-               *, speedup: float = 1.0, seed: int = 0) -> LidarDriver:
+               *, speedup: float | Callable[[], float] = 1.0, seed: int = 0) -> LidarDriver:
     """The LIDAR a daemon flies with against an external autopilot (what `pathguard run` builds).
 
     Hardware drivers as configured. ``driver = "sim"``: the simulated LIDAR over the scenario
     ``[lidar] world`` (resolved like every path in the config; no world: nothing to see), placed
     at the autopilot's Home and seen from the telemetry pose (``vehicle_state()`` returns the
     link's latest ``VehicleState``, or None before the link is up), latency-compensated. Readings
-    are stamped by ``reading_clock``; ``speedup`` is the autopilot's time per wall second.
+    are stamped by ``reading_clock``; ``speedup`` is the autopilot's time per wall second (or a
+callable measuring it).
     """
     if cfg.lidar.driver != "sim":
         return make_driver(cfg.lidar)

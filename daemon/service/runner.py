@@ -63,13 +63,15 @@ class RunError(Exception):
     """A start-up condition the service cannot meet (no LIDAR readings in time, ...)."""
 
 
-def make_run_lidar(cfg: Config, vehicle_state: Callable[[], Any]) -> LidarDriver:
+def make_run_lidar(cfg: Config, vehicle_state: Callable[[], Any], speedup: Callable[[], float] | None = None
+                   ) -> LidarDriver:
     """The one place `pathguard run` builds its LIDAR: the configured hardware driver, or for
     ``driver = "sim"`` the simulated LIDAR over ``[lidar] world`` placed at the autopilot's Home
-    and seen from the telemetry pose (so a SITL autopilot plus `pathguard run` is a whole bench)."""
+    and seen from the telemetry pose (so a SITL autopilot plus `pathguard run` is a whole bench),
+    carried on at ``speedup()`` autopilot seconds per wall second (measured: a simulator runs fast)."""
     from pathguard.service.lidar_factory import make_lidar
 
-    return make_lidar(cfg, vehicle_state)
+    return make_lidar(cfg, vehicle_state, speedup=speedup or 1.0)
 
 
 def mission_targets(cfg: Config) -> MissionTargets:
@@ -103,6 +105,7 @@ class Runner:
         self._stop_deadline: float | None = None  # monotonic: when a requested stop must be over
         self.last_status = ""
         self.worker_pid: int | None = None
+        self.autopilot_clock: Any = None  # a simulated LIDAR's measure of the autopilot's speedup
         self._daemon_task: asyncio.Task | None = None
         self._stopper: asyncio.Task | None = None
         self._last_resort: threading.Timer | None = None
@@ -288,6 +291,15 @@ class Runner:
                 last_rotate = time.monotonic()
                 await asyncio.to_thread(self.record.rotate)
 
+    def _autopilot_clock(self) -> Any:
+        """The autopilot's clock as this run's link hears it (one for the simulated LIDAR and its faults)."""
+        if self.autopilot_clock is None:
+            from pathguard.sim.autopilot_clock import AutopilotClock
+
+            self.autopilot_clock = AutopilotClock(
+                lambda: self.daemon.vehicle.autopilot_clock if self.daemon and self.daemon.vehicle else None)
+        return self.autopilot_clock
+
     def _world_faults(self, driver: LidarDriver) -> Any:
         """With the simulated LIDAR, the companion faults of its ``[lidar] world`` (LIDAR and planner
         worker): a bench flies them through the service itself (``pathguard bench faults --service``)."""
@@ -300,8 +312,7 @@ class Runner:
         specs = [f for f in load_scenario(cfg.resolve(cfg.lidar.world)).faults if f.kind in COMPANION_FAULTS]
         if not specs:
             return None
-        faults = CompanionFaults(specs, self.events, driver, self.daemon,
-                                 lambda: self.daemon.vehicle.autopilot_clock if self.daemon.vehicle else None)
+        faults = CompanionFaults(specs, self.events, driver, self.daemon, self._autopilot_clock())
 
         async def injected() -> None:
             try:
@@ -326,7 +337,7 @@ class Runner:
         helpers: list[asyncio.Task] = []
         try:
             driver = make_run_lidar(cfg, lambda: self.daemon.vehicle.state if self.daemon and self.daemon.vehicle
-                                    else None)
+                                    else None, self._autopilot_clock().rate_now if cfg.lidar.driver == "sim" else None)
             self.daemon = Daemon(cfg, targets=self.targets, driver=driver, events=self.events, url=cfg.autopilot.url,
                                  autostart=cfg.service.start_mission, status=self.status,
                                  state_path=state_dir / FLIGHT_STATE_FILE, timeline=self.timeline,

@@ -11,14 +11,13 @@ turned into the run's wall clock at the rate that clock is measured to run.
 from __future__ import annotations
 
 import asyncio
-import collections
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pathguard.logs import get_logger
+from pathguard.sim.autopilot_clock import CLOCK_POLL_S, AutopilotClock
 
 log = get_logger("sim_faults")
 
@@ -31,8 +30,6 @@ TRIGGERS = {"takeoff": "mission_started", "mission_start": "mission_started", "f
 UPLOAD_RESULTS = {"error": mavlink.MAV_MISSION_ERROR, "denied": mavlink.MAV_MISSION_DENIED,
                   "invalid": mavlink.MAV_MISSION_INVALID, "no_space": mavlink.MAV_MISSION_NO_SPACE, "timeout": None}
 TRIGGER_TIMEOUT_S = 3600.0
-CLOCK_POLL_S = 0.02
-RATE_WINDOW = 100  # autopilot clock samples the rate is measured over (4 s of 25 Hz telemetry)
 
 
 def apply_autopilot_fault(spec: Any, sim: Any) -> None:
@@ -76,47 +73,15 @@ def apply_companion_fault(spec: Any, lidar: Any, daemon: Any, *, lidar_s_per_sim
             raise ValueError(f"{spec.kind!r} is not a companion fault")
 
 
-class AutopilotClock:
-    """The autopilot's clock as the link hears it, and how fast it runs against wall time."""
-
-    def __init__(self, sample: Callable[[], tuple[float, float] | None]) -> None:
-        self._sample = sample
-        self._seen: collections.deque[tuple[float, float]] = collections.deque(maxlen=RATE_WINDOW)
-
-    def now_s(self) -> float | None:
-        """Autopilot seconds now (the last sample carried on at the measured rate), None before telemetry."""
-        sample = self._sample()
-        if sample is None:
-            return None
-        if not self._seen or self._seen[-1] != sample:
-            if self._seen and sample[1] < self._seen[-1][1]:
-                self._seen.clear()  # the autopilot restarted: its clock began again
-            self._seen.append(sample)
-        wall, boot = sample
-        return boot + (time.monotonic() - wall) * self.rate()
-
-    def rate(self) -> float:
-        """Autopilot seconds per wall second over the last samples (1 until there is a span to measure)."""
-        if len(self._seen) < 2 or self._seen[-1][0] - self._seen[0][0] < 0.5:
-            return 1.0
-        (w0, b0), (w1, b1) = self._seen[0], self._seen[-1]
-        return max(1e-3, (b1 - b0) / (w1 - w0))
-
-    async def wait_until(self, t_s: float) -> None:
-        while (now := self.now_s()) is None or now < t_s:
-            await asyncio.sleep(CLOCK_POLL_S)
-
-
 class CompanionFaults:
     """The companion's faults of a simulated world, injected into the daemon that flies it."""
 
-    def __init__(self, specs: Sequence[Any], events: Any, lidar: Any, daemon: Any,
-                 clock: Callable[[], tuple[float, float] | None]) -> None:
+    def __init__(self, specs: Sequence[Any], events: Any, lidar: Any, daemon: Any, clock: AutopilotClock) -> None:
         self.specs = [s for s in specs if s.kind in COMPANION_FAULTS]
         self.events = events
         self.lidar = lidar
         self.daemon = daemon
-        self.clock = AutopilotClock(clock)
+        self.clock = clock
 
     async def run(self) -> None:
         if not self.specs:

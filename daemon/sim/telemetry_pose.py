@@ -8,7 +8,8 @@ on from that sample's time to now, at constant turn rate, ground speed and climb
 bank turns a 10 m/s aircraft ~55°/s, so a straight-line guess would swing the beams off).
 
 Times are the link's wall clock (``VehicleState.t_monotonic``); ``speedup`` is how many autopilot
-seconds pass per wall second (1 for SITL in real time), used to turn the autopilot's ground speed
+seconds pass per wall second (1 for SITL in real time; a callable measuring it for `pathguard run`,
+which is not told), used to turn the autopilot's ground speed
 into metres per wall second and to bound how far a pose may be carried. Without a valid position
 and Home there is no pose: ``LookupError``, which the SimLidar counts and measures nothing.
 """
@@ -75,12 +76,13 @@ class TelemetryPose:
     is given); ``pose_at(t_s)`` is the pose at wall time ``t_s``.
     """
 
-    def __init__(self, state_source: Callable[[], Any] | None = None, *, speedup: float = 1.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
-        if speedup <= 0:
+    def __init__(self, state_source: Callable[[], Any] | None = None, *,
+                 speedup: float | Callable[[], float] = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
+        if not callable(speedup) and speedup <= 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         self.state_source = state_source
-        self.speedup = float(speedup)
+        # A number, or a callable measuring it (`pathguard run` does not know how fast its autopilot runs).
+        self._speedup = speedup
         self.clock = clock
         self.last: PoseSample | None = None
         self.previous: PoseSample | None = None
@@ -96,6 +98,10 @@ class TelemetryPose:
             return
         self.previous, self.last = last, sample
 
+    @property
+    def speedup(self) -> float:
+        return float(self._speedup()) if callable(self._speedup) else float(self._speedup)
+
     def __call__(self) -> Pose:
         return self.pose()
 
@@ -108,12 +114,12 @@ class TelemetryPose:
         s = self.last
         if s is None:
             raise LookupError("no position and Home from the autopilot yet")
-        age_s = t_s - s.t_s
-        if age_s * self.speedup > STALE_S:
-            raise LookupError(f"no position from the autopilot for {age_s * self.speedup:.1f} s")
-        dt = min(max(0.0, age_s), MAX_CARRY_S / self.speedup)
-        course, turn, climb = self._rates()
-        speed = s.groundspeed_m_s * self.speedup
+        age_s, k = t_s - s.t_s, self.speedup
+        if age_s * k > STALE_S:
+            raise LookupError(f"no position from the autopilot for {age_s * k:.1f} s")
+        dt = min(max(0.0, age_s), MAX_CARRY_S / k)
+        course, turn, climb = self._rates(k)
+        speed = s.groundspeed_m_s * k
         yaw_change = turn * dt
         if abs(yaw_change) < 1e-6:
             de = speed * dt * math.sin(course)
@@ -125,15 +131,15 @@ class TelemetryPose:
         return Pose(s.e_m + de, s.n_m + dn, s.alt_rel_m + climb * dt, s.roll_deg, s.pitch_deg,
                     (s.heading_deg + math.degrees(yaw_change)) % 360.0)
 
-    def _rates(self) -> tuple[float, float, float]:
+    def _rates(self, k: float) -> tuple[float, float, float]:
         """Course at the last sample (rad, clockwise from north), turn rate (rad per wall s), climb (m per wall s)."""
         s, p = self.last, self.previous
         assert s is not None
-        if p is None or s.t_s - p.t_s <= 1e-6 or (s.t_s - p.t_s) * self.speedup > STALE_S:
+        if p is None or s.t_s - p.t_s <= 1e-6 or (s.t_s - p.t_s) * k > STALE_S:
             return math.radians(s.heading_deg), 0.0, 0.0
         dt = s.t_s - p.t_s
         turn = math.radians(_wrap_deg(s.heading_deg - p.heading_deg)) / dt
-        limit = math.radians(MAX_TURN_DEG_S) * self.speedup
+        limit = math.radians(MAX_TURN_DEG_S) * k
         turn = max(-limit, min(limit, turn))
         climb = (s.alt_rel_m - p.alt_rel_m) / dt
         de, dn = s.e_m - p.e_m, s.n_m - p.n_m

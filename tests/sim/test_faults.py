@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from pathguard.sim.faults import AutopilotClock
+from pathguard.sim.autopilot_clock import AutopilotClock
 
 
 def test_the_autopilot_clock_is_measured_against_wall_time() -> None:

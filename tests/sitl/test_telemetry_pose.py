@@ -106,13 +106,14 @@ async def test_readings_stream_carries_the_telemetry_range():
     assert [25.0] * 5 == [round(r, 3) for r in head]
 
 
-@pytest.mark.parametrize("speedup", [1.0, 20.0])
+@pytest.mark.parametrize("speedup", [1.0, 20.0, "measured"])
 def test_latency_is_compensated_along_the_track(speedup):
-    """A sample 0.3 autopilot-seconds old is carried 3 m on at 10 m/s, so the head range is 3 m shorter."""
+    """A sample 0.3 autopilot-seconds old is carried 3 m on at 10 m/s, so the head range is 3 m shorter;
+    `pathguard run` passes the speedup it measures (a callable), not a number it is not told."""
     clock, feed = Clock(), Feed()
-    pose = TelemetryPose(feed, speedup=speedup, clock=clock)
+    pose = TelemetryPose(feed, speedup=(lambda: 5.0) if speedup == "measured" else speedup, clock=clock)
     lidar = SimLidar(TOWER, pose, CFG, noise_m=0.0, clock=clock)
-    age_wall_s = 0.3 / speedup
+    age_wall_s = 0.3 / pose.speedup
     clock.t = 5.0
     feed.latest = state(5.0, 0.0, 70.0, age_s=age_wall_s)  # published now, sampled age_wall_s ago
     assert 22.0 == round(lidar.scan(pose())["head"], 3)
