@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import gc
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -119,8 +120,7 @@ def case_folder(out: Path | None, case: Case) -> Path | None:
     """Where a fault's flight record is kept (``--out``): one folder per row."""
     if out is None:
         return None
-    slug = "".join(c if c.isalnum() else "_" for c in case.name).strip("_")
-    return out / "_".join(filter(None, slug.split("_")))
+    return out / re.sub(r"[^0-9A-Za-z]+", "_", case.name).strip("_")
 
 
 async def _fly(case: Case, base: Config, speedup: float, out: Path | None = None) -> dict[str, Any]:

@@ -109,9 +109,7 @@ async def _sample_truth(sim: SimAutopilot, clearance: ClearanceWatch) -> None:
         if not t.armed:
             continue
         here = np.array([t.e_m, t.n_m, t.alt_rel_m])
-        before = here if last is None else last
-        steps = max(1, int(np.ceil(np.linalg.norm(here - before))))
-        clearance.record(here, before + np.linspace(0.0, 1.0, steps + 1)[:, None] * (here - before))
+        clearance.record(here, last)
         last = here
 
 

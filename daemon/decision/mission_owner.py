@@ -105,7 +105,7 @@ class MissionOwner:
         (or could not read it): the plan in force uploaded again (every RESTORE_RETRY_S until it
         verifies), unless a newer plan is on its way up or has put a verified mission there meanwhile.
         True when it went back verified now."""
-        recoveries = list(getattr(self.vehicle, "recoveries", ()))
+        recoveries = getattr(self.vehicle, "recoveries", ())
         for r in recoveries[self._recoveries_seen:]:
             if r.get("outcome") in ("changed", "download_failed"):
                 self._restore_due = r.get("cause", "link")

@@ -227,7 +227,6 @@ class DecisionTask:
         if self.persist_now is not None:
             self.persist_now(self.snapshot())
 
-
     async def adopt(self, state: dict[str, Any] | None) -> None:
         """Take over the flight in progress without uploading, arming or taking off: the mission on
         board is matched with the persisted plans (or read back into legs), visited TPs and obstacles
@@ -392,9 +391,6 @@ class DecisionTask:
         self.manoeuvre = None
 
     # ------------------------------------------------------------------ reflex + tactical + strategic
-    def _flying(self, s: VehicleState) -> bool:
-        return self.arbiter.flying(s)
-
     def _open_epoch(self) -> int:
         self.epoch += 1
         return self.epoch
@@ -407,7 +403,7 @@ class DecisionTask:
 
     async def on_sweep(self, sweep: Any) -> None:
         s = self.vehicle.state
-        if not sweep["head"].blocked or not self._flying(s):
+        if not sweep["head"].blocked or not self.arbiter.flying(s):
             return
         started = False
         try:
@@ -466,11 +462,11 @@ class DecisionTask:
         end = max(group.values(), key=lambda o: sign * float((np.array([o.x_m, o.y_m]) - pos) @ right) + o.radius_m)
         return (end.x_m, end.y_m, end.radius_m + safety)
 
-    def _check_track(self, s: VehicleState, now: float) -> None:
+    def _check_track(self, s: VehicleState, now: float, flying: bool) -> None:
         """A mapped obstacle on the track ahead, inside the head's block distance, that no manoeuvre
         answers and the head beam has not blocked on (a crosswind's crab, a side beam's sighting): the
         same decision as a blocked head, Table 1 with the head bit set."""
-        course = self.sightings.course(s, now) if self._flying(s) and math.isfinite(s.e_m) else None
+        course = self.sightings.course(s, now) if flying and math.isfinite(s.e_m) else None
         if course is None or self.manoeuvre is not None or (self._flow is not None and not self._flow.done()):
             return
         found = self.sightings.on_track(s, course, self.reader.threshold_m("head"), self._answered)
@@ -696,9 +692,10 @@ class DecisionTask:
         now = self.reading_clock()
         for gone in self.obstacles.expire(now):
             self.events.emit("obstacle_forgotten", id=gone.id)
-        self.sightings.map_returns(self.reader.sweep, s, now, flying=self._flying(s))
-        self._check_track(s, now)
-        await self.lidar_failsafe.check(self.reader.sweep, s, flying=self._flying(s), standing_down=self.standing_down,
+        flying = self.arbiter.flying(s)
+        self.sightings.map_returns(self.reader.sweep, s, now, flying=flying)
+        self._check_track(s, now, flying)
+        await self.lidar_failsafe.check(self.reader.sweep, s, flying=flying, standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
         await self.mission.restore_changed()
         await self._retry_pending(s)

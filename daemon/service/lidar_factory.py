@@ -73,7 +73,7 @@ def make_lidar(cfg: Config, vehicle_state: Callable[[], Any], reading_clock: Cal
     at the autopilot's Home and seen from the telemetry pose (``vehicle_state()`` returns the
     link's latest ``VehicleState``, or None before the link is up), latency-compensated. Readings
     are stamped by ``reading_clock``; ``speedup`` is the autopilot's time per wall second (or a
-callable measuring it).
+    callable measuring it).
     """
     if cfg.lidar.driver != "sim":
         return make_driver(cfg.lidar)

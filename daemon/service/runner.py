@@ -306,13 +306,13 @@ class Runner:
         cfg = self.cfg
         if cfg.lidar.driver != "sim" or not cfg.lidar.world:
             return None
-        from pathguard.sim.faults import COMPANION_FAULTS, CompanionFaults
+        from pathguard.sim.faults import CompanionFaults
         from pathguard.sim.scenario import load_scenario
 
-        specs = [f for f in load_scenario(cfg.resolve(cfg.lidar.world)).faults if f.kind in COMPANION_FAULTS]
-        if not specs:
+        faults = CompanionFaults(load_scenario(cfg.resolve(cfg.lidar.world)).faults, self.events, driver,
+                                 self.daemon, self._autopilot_clock())
+        if not faults.specs:
             return None
-        faults = CompanionFaults(specs, self.events, driver, self.daemon, self._autopilot_clock())
 
         async def injected() -> None:
             try:

@@ -115,10 +115,15 @@ class ClearanceWatch:
         self.collisions = 0
         self._inside = False
 
-    def record(self, here: np.ndarray, swept: np.ndarray) -> None:
-        """``here``, and ``swept`` the points flown since the last record."""
+    def record(self, here: np.ndarray, before: np.ndarray | None = None) -> None:
+        """``here``, and with ``before`` the straight line flown from it, checked every metre or so."""
         if not self.world.obstacles:
             return
+        if before is None:
+            swept = here[None, :]
+        else:
+            steps = max(1, int(np.ceil(np.linalg.norm(here - before))))
+            swept = before + np.linspace(0.0, 1.0, steps + 1)[:, None] * (here - before)
         clearance = float(np.min(self.world.clearance_many(swept)))
         self.min_m = min(self.min_m, clearance)
         inside = clearance <= 0.0
@@ -331,15 +336,15 @@ class SimFlight:
                 self._t_start_s = t.sim_time_s
             here = np.array([t.e_m, t.n_m, t.alt_rel_m])
             self.samples.append((t.sim_time_s, t.e_m, t.n_m, t.alt_rel_m, t.roll_deg, t.groundspeed_m_s))
-            self._record(here, here[None, :])
+            self._record(here)
             d = self.daemon.decision
             if d is not None and d.completed.is_set() and self._t_end_s is None:
                 self._t_end_s = t.sim_time_s
 
-    def _record(self, here: np.ndarray, swept: np.ndarray) -> None:
-        """One position of the track; ``swept`` are the points flown since the last one, for clearance."""
+    def _record(self, here: np.ndarray, before: np.ndarray | None = None) -> None:
+        """One position of the track, and its clearance (along the line from ``before``, when given)."""
         self.track.append(tuple(map(float, here)))
-        self.clearance.record(here, swept)
+        self.clearance.record(here, before)
 
     @property
     def collisions(self) -> int:
@@ -369,9 +374,7 @@ class SimFlight:
             here = np.array([sample.e_m, sample.n_m, sample.alt_rel_m])
             self.samples.append((self.now_s(), sample.e_m, sample.n_m, sample.alt_rel_m, sample.roll_deg,
                                  sample.groundspeed_m_s))
-            before = here if last is None else np.array([last.e_m, last.n_m, last.alt_rel_m])
-            steps = max(1, int(np.ceil(np.linalg.norm(here - before))))
-            self._record(here, before + np.linspace(0.0, 1.0, steps + 1)[:, None] * (here - before))
+            self._record(here, None if last is None else np.array([last.e_m, last.n_m, last.alt_rel_m]))
             last = sample
 
     # ------------------------------------------------------------------ faults

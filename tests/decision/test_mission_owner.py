@@ -123,13 +123,15 @@ async def test_a_mission_the_link_finds_changed_after_a_reboot_is_put_back_by_th
     assert await owner.activate(plan)
     assert not await owner.restore_changed()  # nothing reported: nothing to mend
     sim.reboot(down_s=2.5)
-    await v.wait_for(lambda _s: bool(v.recoveries), 12.0, "mission re-verified after the reboot")
-    assert 1 == v.reboots
-    assert "changed" == v.recoveries[-1]["outcome"] and not v.mission_on_vehicle_verified
+    # The link may tell the silence as a link loss before (or instead of) the reboot: either check finds it.
+    await v.wait_for(lambda _s: any(r["outcome"] == "changed" for r in v.recoveries), 12.0,
+                     "the lost mission found after the reboot")
+    cause = [r["cause"] for r in v.recoveries if r["outcome"] == "changed"][-1]  # the one the owner mends for
+    assert cause in ("reboot", "link") and not v.mission_on_vehicle_verified
     assert await owner.restore_changed()
     assert v.mission_on_vehicle_verified and owner.plan.legs == plan.legs
     assert len(owner.items(list(plan.legs), takeoff=False)) == len(sim.mission_items())
-    assert [("reboot", True)] == [(e["cause"], e["verified"]) for e in events.of_kind("mission_restored")]
+    assert [(cause, True)] == [(e["cause"], e["verified"]) for e in events.of_kind("mission_restored")]
     assert not await owner.restore_changed()  # mended: not uploaded again
     assert 2 == events.counts["upload"]
 
