@@ -326,7 +326,8 @@ class SimAutopilot:
             self._vehicle.time_s = old.time_s
             self._silent_until = max(self._silent_until, now + down_s)
             log.info("sim_autopilot_reboot", airborne=airborne, sim_time_s=round(self._sim_time, 3))
-        self._boot_sim_time = self._sim_time
+        # time_boot_ms counts from the moment it boots again, not through the silence before it.
+        self._boot_sim_time = self._sim_time + down_s * self.speedup
         self._boot_wall = now + down_s
         self._streams: dict[str, float] = {}  # message name -> interval (sim s)
         self._next_sim: dict[str, float] = {}

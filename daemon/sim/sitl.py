@@ -349,18 +349,42 @@ class ArduPlaneSitl:
         gpi = self.latest("GLOBAL_POSITION_INT")
         return gpi.time_boot_ms / 1000.0 if gpi is not None else None
 
-    def get_param(self, name: str, timeout_s: float = PARAM_TIMEOUT_S) -> float | None:
-        """One parameter's value as SITL reports it (PARAM_REQUEST_READ on the monitor link)."""
+    def _ask(self, kind: str, msg: Any, accept: Any, timeout_s: float) -> Any:
+        """Send ``msg`` until a ``kind`` message that ``accept`` takes arrives (None after timeout_s)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             with self._lock:
-                self._latest.pop("PARAM_VALUE", None)
-            self._send(mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+                self._latest.pop(kind, None)
+            self._send(msg)
             end = min(deadline, time.monotonic() + 0.5)
             while time.monotonic() < end:
-                msg = self._wait_message("PARAM_VALUE", end - time.monotonic())
-                if msg is not None and msg.param_id == name:
-                    return float(msg.param_value)
+                got = self._wait_message(kind, end - time.monotonic())
+                if got is not None and accept(got):
+                    return got
                 with self._lock:
-                    self._latest.pop("PARAM_VALUE", None)
+                    self._latest.pop(kind, None)
         return None
+
+    def mission_items(self, timeout_s: float = 10.0) -> list[Any] | None:
+        """The mission on board (MISSION_ITEM_INT, seq 0 = Home), downloaded on the monitor link; None
+        when it could not be read (ArduPlane refuses a download while an upload is under way)."""
+        deadline = time.monotonic() + timeout_s
+        count = self._ask("MISSION_COUNT", mavlink.MAVLink_mission_request_list_message(1, 1, 0),
+                          lambda m: m.mission_type == 0, timeout_s)
+        if count is None:
+            return None
+        items = []
+        for seq in range(count.count):
+            item = self._ask("MISSION_ITEM_INT", mavlink.MAVLink_mission_request_int_message(1, 1, seq, 0),
+                             lambda m, seq=seq: m.seq == seq, max(0.1, deadline - time.monotonic()))
+            if item is None:
+                return None
+            items.append(item)
+        self._send(mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_ACCEPTED, 0))
+        return items
+
+    def get_param(self, name: str, timeout_s: float = PARAM_TIMEOUT_S) -> float | None:
+        """One parameter's value as SITL reports it (PARAM_REQUEST_READ on the monitor link)."""
+        msg = self._ask("PARAM_VALUE", mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1),
+                        lambda m: m.param_id == name, timeout_s)
+        return float(msg.param_value) if msg is not None else None

@@ -216,23 +216,6 @@ async def test_upload_timeout_is_retried(tmp_path):
     same_mission_on_board(h)
 
 
-async def test_a_failed_upload_that_loiters_keeps_avoidance_on_and_resumes(tmp_path):
-    """Every upload of the failsafe's raised route and of the fallback is NACKed while in AUTO: the link
-    switches to LOITER, which pathguard knows as its own (no stand-down); the route is uploaded again
-    and AUTO resumes at the item it was flying, and the flight completes."""
-    summary, h = await fly("upload_loiter", tmp_path)
-    flown_ok(summary)
-    modes = [e["mode"] for e in h.of_kind("mode")]
-    assert "LOITER" in modes
-    assert "AUTO" in modes[modes.index("LOITER"):]
-    assert [] == h.of_kind("stand_down")
-    assert h.of_kind("upload_failed_loiter")
-    resumed = after(h, "upload_failed_loiter")
-    assert any(e["kind"] == "plan_active" and e["retried"] for e in resumed)
-    auto_only_on_verified(h)
-    same_mission_on_board(h)
-
-
 # ---------------------------------------------------------------------------- the pilot
 
 

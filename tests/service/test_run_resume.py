@@ -132,6 +132,21 @@ def adoptions(runs_events: list[list[dict]]) -> list[dict]:
     return [next(e for e in ev if e["kind"] == "adopted") for ev in runs_events[1:]]
 
 
+def mid_upload(received: Callable[[str], int]) -> Callable[[], Callable[[], bool]]:
+    """A kill point: an upload has begun and two of its items have gone out (``received`` counts the
+    message types the companion sent the autopilot)."""
+    def kill_point() -> Callable[[], bool]:
+        count0, state = received("MISSION_COUNT"), {}
+
+        def check() -> bool:
+            if received("MISSION_COUNT") > count0 and "items" not in state:
+                state["items"] = received("MISSION_ITEM_INT")
+            return "items" in state and received("MISSION_ITEM_INT") >= state["items"] + 2
+        return check
+    kill_point.__name__ = "mid_upload"
+    return kill_point
+
+
 @pytest.mark.timeout(420)
 def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> None:
     """The built-in autopilot, three SIGKILLs: in cruise, right after a reroute's reflex, and in the middle
@@ -153,16 +168,8 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
             before = sim.received["COMMAND_INT"]
             return lambda: sim.received["COMMAND_INT"] > before
 
-        def mid_upload():  # an upload has begun and three of its items have arrived
-            count0, state = sim.received["MISSION_COUNT"], {}
-
-            def check() -> bool:
-                if sim.received["MISSION_COUNT"] > count0 and "items" not in state:
-                    state["items"] = sim.received["MISSION_ITEM_INT"]
-                return "items" in state and sim.received["MISSION_ITEM_INT"] >= state["items"] + 3
-            return check
-
-        runs_events = fly_with_kills(tmp_path, link_url(port), Track(truth), [in_cruise, reflex_sent, mid_upload])
+        runs_events = fly_with_kills(tmp_path, link_url(port), Track(truth),
+                                     [in_cruise, reflex_sent, mid_upload(sim.received.__getitem__)])
     adopted = adoptions(runs_events)
     # The cruise kill: the persisted plan is the one on board. The reflex kill: a GUIDED detour, flown
     # on from where the aircraft is. The upload kill: the half-written mission is not ours.
@@ -173,21 +180,26 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
     assert adopted[1]["obstacles"] >= 1, adopted
     resumed = next(e for e in runs_events[2] if e["kind"] == "resume_route")
     assert "TP 11" == resumed["order"][0], resumed
+    assert not any(e["kind"] == "upload" for e in runs_events[2]), runs_events[2]
+    assert adopted[2]["how"] in ("unknown_mission", "state_uploading"), adopted
     assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
 
 
 @pytest.mark.sitl
 @pytest.mark.timeout(420)
 def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, sitl_binary) -> None:
-    """Real ArduPlane SITL (figure6's Home, heading and aircraft), SIGKILLed in cruise and right after a
-    reroute's reflex put it in GUIDED: each restart adopts the flight and the last one finishes it."""
+    """Real ArduPlane SITL (figure6's Home, heading and aircraft), SIGKILLed in cruise, right after a
+    reroute's reflex put it in GUIDED, and in the middle of the upload the restarted daemon makes (seen
+    on the wire by a relay between the two): each restart adopts the flight and the last one finishes it."""
     from pathguard.geodesy import LocalFrame
-    from pathguard.testing import ArduPlaneSitl
+    from pathguard.testing import ArduPlaneSitl, MavlinkTap
 
     scenario = load_scenario(SCENARIO)
     home = scenario.home
     frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
-    with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SITL_SPEEDUP) as sitl:
+    port = new_port()
+    with MavlinkTap(port) as tap, ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SITL_SPEEDUP,
+                                                             port=tap.port) as sitl:
         def heartbeat():
             return sitl.latest("HEARTBEAT")
 
@@ -208,58 +220,75 @@ def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, 
         def in_guided():  # the reflex of a reroute: ArduPlane flies the GUIDED detour
             return lambda: heartbeat() is not None and heartbeat().custom_mode == 15
 
-        runs_events = fly_with_kills(tmp_path, sitl.url, Track(truth), [in_cruise, in_guided])
+        runs_events = fly_with_kills(tmp_path, link_url(port), Track(truth),
+                                     [in_cruise, in_guided, mid_upload(tap.count)])
     adopted = adoptions(runs_events)
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
+    # Killed with ArduPlane holding a half-written mission (no upload of that run finished): the last
+    # restart does not take it for its own plan and flies the route on.
+    assert not any(e["kind"] == "upload" for e in runs_events[2]), runs_events[2]
+    assert adopted[2]["how"] in ("unknown_mission", "state_uploading"), adopted
+    assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
 
 
-@pytest.mark.timeout(300)
-def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: Path) -> None:
+PLAIN = REPO / "config" / "scenarios" / "no_obstacle.toml"
+
+
+@dataclass
+class FailsafeAutopilot:
+    """What the failsafe restart flight reads of its autopilot: where pathguard connects, the heights of
+    the mission's waypoints on board, the autopilot's clock, and whether it cruises in AUTO past TP1."""
+
+    url: str
+    waypoint_alts: Callable[[], list[float] | None]
+    sim_time_s: Callable[[], float]
+    alt_rel_m: Callable[[], float]
+    cruising: Callable[[], bool]
+
+
+def fly_failsafe_restart(tmp_path: Path, autopilot: FailsafeAutopilot) -> None:
     """A TFmini on a pseudo-terminal goes quiet in cruise: the failsafe raises the mission by
     failsafe_raise_m; SIGKILL, restart with the sensor still quiet: the restart adopts the raised
     mission and the failsafe with it (no upload, the altitude kept), and lowers it only once the
     sensor delivers again; the flight completes."""
     from pathguard.sim.emulators import Pty, TFminiEmulator
 
-    plain = REPO / "config" / "scenarios" / "no_obstacle.toml"
-    scenario = load_scenario(plain)
+    scenario = load_scenario(PLAIN)
     cruise, raised = scenario.mission.cruise_alt_m, scenario.mission.cruise_alt_m + 30.0
+
+    def all_at(height: float) -> bool:
+        alts = autopilot.waypoint_alts()
+        return bool(alts) and all(abs(z - height) < 0.1 for z in alts)
+
     pty = Pty.open()
     emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
     emulator.start()
     config = write_config(tmp_path, f'[lidar]\ndriver = "tfmini"\nport = "{pty.path}"\nrate_hz = 100.0\n'
                           '[avoidance]\nlidar_failsafe = "continue_raised"\nfailsafe_raise_m = 30.0\n',
-                          mission=scenario_mission_file(tmp_path, plain), service="start_mission = true")
-    port = new_port()
+                          mission=scenario_mission_file(tmp_path, PLAIN), service="start_mission = true")
     runs = []
     try:
-        with sim_autopilot(port, scenario=plain, speedup=FAILSAFE_SPEEDUP) as sim:
-            def waypoint_alts() -> list[float]:
-                return [it.z for it in sim.mission_items()[1:] if it.command == 16 and it.frame == 3]
-
-            first = start_run(tmp_path, config, link_url(port), None)
-            runs.append(first)
-            _wait(lambda: sim.truth.mode == 10 and sim.truth.mission_current >= 3 and sim.truth.alt_rel_m > cruise - 5,
-                  120.0, "cruise", first)
-            emulator.stop()
-            _wait(lambda: waypoint_alts() and all(abs(z - raised) < 0.1 for z in waypoint_alts()), 30.0,
-                  "the raised mission on board", first)
-            state_file = tmp_path / "state" / "flight_state.json"
-            _wait(lambda: '"source":"failsafe"' in state_file.read_text() and '"failsafe":"continue_raised"'
-                  in state_file.read_text(), 5.0, "the failsafe in the persisted state", first)
-            first.proc.send_signal(signal.SIGKILL)
-            first.wait(10)
-            killed_t, alt_killed = sim.truth.sim_time_s, sim.truth.alt_rel_m
-            second = start_run(tmp_path, config, link_url(port), None)
-            runs.append(second)
-            # 25 s simulated with the sensor still quiet (on the simulator's clock: a loaded machine slows it).
-            _wait(lambda: sim.truth.sim_time_s > killed_t + 25.0, 30.0, "25 simulated seconds", second)
-            alts_quiet, alt_quiet = waypoint_alts(), sim.truth.alt_rel_m
-            emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
-            emulator.start()
-            code = second.wait(200)
-            alts_end = waypoint_alts()
+        first = start_run(tmp_path, config, autopilot.url, None)
+        runs.append(first)
+        _wait(autopilot.cruising, 120.0, "cruise", first)
+        emulator.stop()
+        _wait(lambda: all_at(raised), 30.0, "the raised mission on board", first)
+        state_file = tmp_path / "state" / "flight_state.json"
+        _wait(lambda: '"source":"failsafe"' in state_file.read_text() and '"failsafe":"continue_raised"'
+              in state_file.read_text(), 5.0, "the failsafe in the persisted state", first)
+        first.proc.send_signal(signal.SIGKILL)
+        first.wait(10)
+        killed_t, alt_killed = autopilot.sim_time_s(), autopilot.alt_rel_m()
+        second = start_run(tmp_path, config, autopilot.url, None)
+        runs.append(second)
+        # 25 s simulated with the sensor still quiet (on the autopilot's clock: a loaded machine slows it).
+        _wait(lambda: autopilot.sim_time_s() > killed_t + 25.0, 30.0, "25 simulated seconds", second)
+        kept_raised, alt_quiet = all_at(raised), autopilot.alt_rel_m()
+        emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
+        emulator.start()
+        code = second.wait(200)
+        lowered = all_at(cruise)
     finally:
         for run in runs:
             run.kill()
@@ -273,8 +302,48 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
     assert adopted["how"] in ("state_plan", "state_uploading") and "continue_raised" == adopted["failsafe"], adopted
     # Kept raised: the mission on board still at the raised height, and the aircraft no lower than at the kill
     # (ArduPlane climbs to a raised waypoint along the leg, so how far it has got depends on the leg).
-    assert all(abs(z - raised) < 0.1 for z in alts_quiet) and alt_quiet > min(alt_killed, raised) - 2.0, (
-        alts_quiet, alt_quiet, alt_killed)
+    assert kept_raised and alt_quiet > min(alt_killed, raised) - 2.0, (alt_quiet, alt_killed)
     assert "failsafe_cleared" in kinds and "home_reached" in kinds
     assert "upload" not in kinds[:kinds.index("failsafe_cleared")]  # nothing lowered it while the sensor was out
-    assert all(abs(z - cruise) < 0.1 for z in alts_end)  # lowered once it delivered again
+    assert lowered  # lowered once it delivered again
+
+
+def _nav_alts(items) -> list[float] | None:
+    """The heights of the mission's plain waypoints (MAV_CMD_NAV_WAYPOINT, relative frame), Home left out."""
+    if items is None:
+        return None
+    return [float(it.z) for it in items[1:] if it.command == 16 and it.frame in (3, 6)]
+
+
+@pytest.mark.timeout(300)
+def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: Path) -> None:
+    """The failsafe restart flight against the built-in autopilot."""
+    port = new_port()
+    cruise = load_scenario(PLAIN).mission.cruise_alt_m
+    with sim_autopilot(port, scenario=PLAIN, speedup=FAILSAFE_SPEEDUP) as sim:
+        fly_failsafe_restart(tmp_path, FailsafeAutopilot(
+            url=link_url(port), waypoint_alts=lambda: _nav_alts(sim.mission_items()),
+            sim_time_s=lambda: sim.truth.sim_time_s, alt_rel_m=lambda: sim.truth.alt_rel_m,
+            cruising=lambda: (sim.truth.mode == 10 and sim.truth.mission_current >= 3
+                              and sim.truth.alt_rel_m > cruise - 5)))
+
+
+@pytest.mark.sitl
+@pytest.mark.timeout(300)
+def test_a_restart_during_a_lidar_failsafe_on_arduplane_sitl_keeps_the_raised_altitude(
+        tmp_path: Path, sitl_binary) -> None:
+    """The failsafe restart flight on real ArduPlane SITL: its mission read back on a link of its own."""
+    from pathguard.testing import ArduPlaneSitl
+
+    scenario = load_scenario(PLAIN)
+    cruise = scenario.mission.cruise_alt_m
+    with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=FAILSAFE_SPEEDUP) as sitl:
+        def cruising() -> bool:
+            t, hb, cur = sitl.truth(), sitl.latest("HEARTBEAT"), sitl.latest("MISSION_CURRENT")
+            return (t is not None and hb is not None and cur is not None and hb.custom_mode == 10
+                    and cur.seq >= 3 and t.alt_rel_m > cruise - 5)
+
+        fly_failsafe_restart(tmp_path, FailsafeAutopilot(
+            url=sitl.url, waypoint_alts=lambda: _nav_alts(sitl.mission_items(timeout_s=3.0)),
+            sim_time_s=lambda: sitl.sim_time_s() or 0.0, alt_rel_m=lambda: sitl.truth().alt_rel_m,
+            cruising=cruising))
