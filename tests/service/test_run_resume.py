@@ -33,7 +33,8 @@ from .run_kit import (
 SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
 SPEEDUP = 5.0
 SITL_SPEEDUP = 5.0  # SITL keeps 5x beside three daemon processes' start-ups on 2 cores
-FAILSAFE_SPEEDUP = 10.0  # no obstacle on that flight: nothing to react to in time
+FAILSAFE_SPEEDUP = 15.0  # no obstacle on that flight: nothing to react to in time
+HONEST_FRACTION = 0.8  # the failsafe flight's autopilot clock must run at least this fraction of its speedup
 PASS_M = 20.0  # within this of a TP counts as passing it (acceptance radius 15 m)
 LEAVE_M = 60.0  # ... and a second pass needs the aircraft to have gone this far away first
 
@@ -241,6 +242,7 @@ class FailsafeAutopilot:
     the mission's waypoints on board, the autopilot's clock, and whether it cruises in AUTO past TP1."""
 
     url: str
+    speedup: float
     waypoint_alts: Callable[[], list[float] | None]
     sim_time_s: Callable[[], float]
     alt_rel_m: Callable[[], float]
@@ -271,6 +273,7 @@ def fly_failsafe_restart(tmp_path: Path, autopilot: FailsafeAutopilot) -> None:
     try:
         first = start_run(tmp_path, config, autopilot.url, None)
         runs.append(first)
+        clock0 = (time.monotonic(), autopilot.sim_time_s())
         _wait(autopilot.cruising, 120.0, "cruise", first)
         emulator.stop()
         _wait(lambda: all_at(raised), 30.0, "the raised mission on board", first)
@@ -288,6 +291,7 @@ def fly_failsafe_restart(tmp_path: Path, autopilot: FailsafeAutopilot) -> None:
         emulator = TFminiEmulator(pty.master, rate_hz=100.0, distance_cm=lambda k: 3900)
         emulator.start()
         code = second.wait(200)
+        rate = (autopilot.sim_time_s() - clock0[1]) / (time.monotonic() - clock0[0])
         lowered = all_at(cruise)
     finally:
         for run in runs:
@@ -295,6 +299,8 @@ def fly_failsafe_restart(tmp_path: Path, autopilot: FailsafeAutopilot) -> None:
         emulator.stop()
         pty.close()
     assert 0 == code, runs[-1].output()[-3000:]
+    # Honest at this speedup: the autopilot's clock kept up with it (measured: 15.0 built-in, 15.1 SITL).
+    assert rate > HONEST_FRACTION * autopilot.speedup, f"the autopilot ran at {rate:.1f}x, not {autopilot.speedup:g}x"
     events = read_events(record_folders(tmp_path)[-1])
     kinds = [e["kind"] for e in events]
     adopted = next(e for e in events if e["kind"] == "adopted")
@@ -322,7 +328,7 @@ def test_a_restart_during_a_lidar_failsafe_keeps_the_raised_altitude(tmp_path: P
     cruise = load_scenario(PLAIN).mission.cruise_alt_m
     with sim_autopilot(port, scenario=PLAIN, speedup=FAILSAFE_SPEEDUP) as sim:
         fly_failsafe_restart(tmp_path, FailsafeAutopilot(
-            url=link_url(port), waypoint_alts=lambda: _nav_alts(sim.mission_items()),
+            url=link_url(port), speedup=FAILSAFE_SPEEDUP, waypoint_alts=lambda: _nav_alts(sim.mission_items()),
             sim_time_s=lambda: sim.truth.sim_time_s, alt_rel_m=lambda: sim.truth.alt_rel_m,
             cruising=lambda: (sim.truth.mode == 10 and sim.truth.mission_current >= 3
                               and sim.truth.alt_rel_m > cruise - 5)))
@@ -344,6 +350,6 @@ def test_a_restart_during_a_lidar_failsafe_on_arduplane_sitl_keeps_the_raised_al
                     and cur.seq >= 3 and t.alt_rel_m > cruise - 5)
 
         fly_failsafe_restart(tmp_path, FailsafeAutopilot(
-            url=sitl.url, waypoint_alts=lambda: _nav_alts(sitl.mission_items(timeout_s=3.0)),
+            url=sitl.url, speedup=FAILSAFE_SPEEDUP, waypoint_alts=lambda: _nav_alts(sitl.mission_items(timeout_s=3.0)),
             sim_time_s=lambda: sitl.sim_time_s() or 0.0, alt_rel_m=lambda: sitl.truth().alt_rel_m,
             cruising=cruising))

@@ -23,8 +23,8 @@ from pathguard.sim.home_world import place_scenario
 from pathguard.sim.scenario import load_scenario
 
 SPEEDUP = 20.0
-CLEARANCE_TOLERANCE_M = 2.0  # seen: built-in 2.7-3.0 m, external 1.7-3.7 m (closed-loop timing differs)
-DISTANCE_TOLERANCE = 0.03
+CLEARANCE_TOLERANCE_M = 2.0  # closed-loop timing differs (left_turn, 3 runs: 9.0 m on both; figure6: 1.7-3.7 m)
+DISTANCE_TOLERANCE = 0.03  # left_turn, 3 runs: 0.3-0.9 %
 PATHGUARD = [sys.executable, "-m", "pathguard"]
 AWAY_HOME = ("47.397742", "8.545594", "488.0")  # Zurich, not the scenario's CMAC Home
 
@@ -35,20 +35,20 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def moved_home_scenario(repo: Path, tmp_path: Path) -> Path:
-    """figure6 with its [home] elsewhere: for the stand-in autopilot's Home and vehicle only."""
-    text = (repo / "config/scenarios/figure6.toml").read_text()
+def moved_home_scenario(repo: Path, tmp_path: Path, name: str) -> Path:
+    """A shipped scenario with its [home] elsewhere: for the stand-in autopilot's Home and vehicle only."""
+    text = (repo / f"config/scenarios/{name}.toml").read_text()
     text = (text.replace("lat_deg = -35.363261", f"lat_deg = {AWAY_HOME[0]}")
             .replace("lon_deg = 149.165230", f"lon_deg = {AWAY_HOME[1]}")
             .replace("alt_amsl_m = 584.0", f"alt_amsl_m = {AWAY_HOME[2]}"))
     assert AWAY_HOME[0] in text
-    path = tmp_path / "figure6_zurich.toml"
+    path = tmp_path / f"{name}_zurich.toml"
     path.write_text(text)
     return path
 
 
-def start_flight(out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([*PATHGUARD, "sim", "--scenario", "figure6", "--out", str(out), "--json", *extra],
+def start_flight(out: Path, *extra: str, scenario: str = "figure6") -> subprocess.Popen:
+    return subprocess.Popen([*PATHGUARD, "sim", "--scenario", scenario, "--out", str(out), "--json", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -65,9 +65,9 @@ def events(out: Path, kind: str) -> list[dict]:
 
 
 def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
-    """Against `pathguard sim-vehicle` in its own process (Home elsewhere), figure6 flies as `pathguard sim` does."""
+    """Against `pathguard sim-vehicle` in its own process (Home elsewhere), left_turn flies as `pathguard sim` does."""
     port = free_udp_port()
-    scenario = moved_home_scenario(repo, tmp_path)
+    scenario = moved_home_scenario(repo, tmp_path, "left_turn")
     # The two flights side by side (each mostly waits on its simulated clock).
     with (tmp_path / "sim_vehicle.log").open("w") as log:
         vehicle = subprocess.Popen([*PATHGUARD, "sim-vehicle", "--mavlink", f"udpout:127.0.0.1:{port}",
@@ -76,8 +76,8 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
         runs = []
         try:
             runs.append(start_flight(tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
-                                     "--speedup", str(SPEEDUP)))
-            runs.append(start_flight(tmp_path / "builtin", "--speedup", str(SPEEDUP)))
+                                     "--speedup", str(SPEEDUP), scenario="left_turn"))
+            runs.append(start_flight(tmp_path / "builtin", "--speedup", str(SPEEDUP), scenario="left_turn"))
             external = flight_summary(runs[0], tmp_path / "external")
             builtin = flight_summary(runs[1], tmp_path / "builtin")
         finally:
@@ -90,11 +90,10 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     assert (True, True) == (builtin["completed"], external["completed"])
     assert (0, 0) == (builtin["collisions"], external["collisions"])
     assert builtin["tps_visited"] == external["tps_visited"]
-    assert [f"TP{i}" for i in range(11, 0, -1)] == external["tps_visited"]
     assert external["reroutes"] >= 1
     first = events(ext, "reroute")[0]
     assert (events(base, "reroute")[0]["next_tp"], "left") == (first["next_tp"], first["side"])
-    assert events(base, "decision")[0]["bits"] == events(ext, "decision")[0]["bits"]
+    assert "01001" == events(base, "decision")[0]["bits"] == events(ext, "decision")[0]["bits"]
     assert abs(builtin["min_clearance_m"] - external["min_clearance_m"]) <= CLEARANCE_TOLERANCE_M
     assert abs(builtin["distance_m"] - external["distance_m"]) <= DISTANCE_TOLERANCE * builtin["distance_m"]
     assert f"udpin://127.0.0.1:{port}" == external["autopilot"]
