@@ -5,6 +5,10 @@ jittered survey grids. Per instance every method runs on one core of this machin
 compared with the best found on that instance (``gap_pct``), and with Held-Karp's exact optimum
 where n <= 12. OR-Tools (guided local search, same time budget) and LKH (elkai) run when the
 optional ``[bench]`` extra is installed.
+
+The fixed-wing section flies each tour through ArduPlane's guidance (``planning.flown``: L1, bank
+limit, acceptance radius and finish line) at several airspeeds and reports the predicted flown
+length against the Euclidean one: what the tour costs an aircraft that cannot turn on the spot.
 """
 
 from __future__ import annotations
@@ -20,11 +24,16 @@ import numpy as np
 
 from pathguard.commands import common
 from pathguard.planning import nearest_neighbour, plan_route
+from pathguard.planning.flown import FlyingModel, predict_flown
 from pathguard.planning.problem import distance_matrix
 
 HELP = "route optimizer: length and time of random, NN, SGA (paper, default), OR-Tools GLS and LKH"
 SIDE_M = 1000.0
 NN_REPEATS = 50  # NN is timed as the median of this many calls (it runs in well under a millisecond)
+ACCEPT_M = 15.0  # the acceptance radius the fixed-wing section flies (WP_RADIUS of the shipped scenarios)
+FIXED_WING = (("uniform", 100, 3), ("grid", 100, 2))  # layout, n, seeds
+FIXED_WING_QUICK = (("uniform", 25, 1),)
+AIRSPEEDS_M_S = (10.0, 16.0, 22.0)  # at 45 deg bank and NAVL1_PERIOD 15 s: turns of ~16, ~28 and ~50 m
 
 
 # --- reference solvers: exact Held-Karp, OR-Tools GLS and LKH (elkai); the last two are the
@@ -194,6 +203,28 @@ def _run_case(case: Case, seed: int, references: bool) -> tuple[list[dict], dict
     return rows, info
 
 
+def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, ...]) -> list[dict]:
+    """The SGA tour (Euclidean objective) of each instance flown at each airspeed: medians over seeds
+    of its Euclidean and predicted flown length, their ratio, the planning and the prediction time."""
+    out = []
+    for layout, n, seeds in cases:
+        for v in airspeeds:
+            model = FlyingModel(airspeed_m_s=v, bank_limit_deg=45.0, navl1_period_s=15.0)
+            rows = []
+            for seed in range(seeds):
+                xy = instance(layout, n, seed)
+                route = plan_route(xy, algorithm="sga", params="default", seed=seed)
+                t0 = time.perf_counter()
+                flown = predict_flown(route.waypoints_xy, ACCEPT_M, model)
+                rows.append((route.length_m, flown.length_m, route.ms, (time.perf_counter() - t0) * 1e3))
+            euclid, length, plan_ms, predict_ms = (statistics.median(col) for col in zip(*rows, strict=True))
+            out.append({"layout": layout, "n": n, "airspeed_m_s": v, "turn_radius_m": round(model.turn_radius_m(), 1),
+                        "tour": "sga_default", "euclidean_m": round(euclid, 1), "flown_m": round(length, 1),
+                        "flown_over_euclidean": round(length / euclid, 3), "plan_ms": round(plan_ms, 1),
+                        "predict_ms": round(predict_ms, 1), "seeds": seeds})
+    return out
+
+
 def _summary(results: dict[tuple[str, int], list[list[dict]]]) -> list[dict]:
     out = []
     for (layout, n), per_seed in results.items():
@@ -294,6 +325,8 @@ def main(args: argparse.Namespace) -> int:
         "nn_call_ms": {str(n): round(v, 4) for n, v in sorted(nn_median.items())},
         "ga_vs_seed": ga,
         "targets": _targets(summary, ga, nn_median),
+        "fixed_wing": fixed_wing(FIXED_WING_QUICK if args.quick else FIXED_WING,
+                                 AIRSPEEDS_M_S[-1:] if args.quick else AIRSPEEDS_M_S),
         "elapsed_s": round(time.perf_counter() - t0, 1),
     }
     if args.json:
@@ -308,4 +341,10 @@ def main(args: argparse.Namespace) -> int:
     common.say(f"NN call ms: {report['nn_call_ms']}")
     common.say(f"GA vs its seed: {ga}")
     common.say(f"targets: {report['targets']}")
+    common.say("fixed wing (the SGA tour flown at 45 deg bank, WP radius 15 m):")
+    for r in report["fixed_wing"]:
+        common.say(f"  {r['layout']:<8}{r['n']:>5}  {r['airspeed_m_s']:>4.0f} m/s "
+                   f"(turns of {r['turn_radius_m']:>4.0f} m)  Euclidean {r['euclidean_m']:>8.0f} m"
+                   f"  flown {r['flown_m']:>8.0f} m"
+                   f"  x{r['flown_over_euclidean']:.2f}")
     return 0

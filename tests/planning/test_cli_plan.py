@@ -52,3 +52,8 @@ def test_bench_plan_quick(capsys):
     assert {"random", "nn", "sga_paper", "sga_default"} <= methods
     assert {"instances", "beats_seed_fraction"} <= set(report["ga_vs_seed"])
     assert 1.0 == report["targets"]["n12_optimal_fraction"]
+    # The fixed-wing section: a tour over 25 points of a 1 km square flown with turns of ~50 m is longer
+    # than its polyline (the loops a wing flies where the next point lies inside its turn).
+    (row,) = report["fixed_wing"]
+    assert (25, 22.0) == (row["n"], row["airspeed_m_s"]) and 45.0 < row["turn_radius_m"] < 60.0
+    assert row["flown_m"] > row["euclidean_m"] and row["flown_over_euclidean"] > 1.0
