@@ -208,12 +208,13 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
     of its Euclidean and predicted flown length, their ratio, the planning and the prediction time."""
     out = []
     for layout, n, seeds in cases:
+        # The tour does not depend on the aircraft: planned once per instance, flown at every airspeed.
+        routes = [plan_route(instance(layout, n, seed), algorithm="sga", params="default", seed=seed)
+                  for seed in range(seeds)]
         for v in airspeeds:
             model = FlyingModel(airspeed_m_s=v, bank_limit_deg=45.0, navl1_period_s=15.0)
             rows = []
-            for seed in range(seeds):
-                xy = instance(layout, n, seed)
-                route = plan_route(xy, algorithm="sga", params="default", seed=seed)
+            for route in routes:
                 t0 = time.perf_counter()
                 flown = predict_flown(route.waypoints_xy, ACCEPT_M, model)
                 rows.append((route.length_m, flown.length_m, route.ms, (time.perf_counter() - t0) * 1e3))

@@ -27,7 +27,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -349,7 +349,7 @@ class ArduPlaneSitl:
         gpi = self.latest("GLOBAL_POSITION_INT")
         return gpi.time_boot_ms / 1000.0 if gpi is not None else None
 
-    def _ask(self, kind: str, msg: Any, accept: Any, timeout_s: float) -> Any:
+    def _ask(self, kind: str, msg: Any, accept: Callable[[Any], bool], timeout_s: float) -> Any:
         """Send ``msg`` until a ``kind`` message that ``accept`` takes arrives (None after timeout_s)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:

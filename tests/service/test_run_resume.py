@@ -133,6 +133,15 @@ def adoptions(runs_events: list[list[dict]]) -> list[dict]:
     return [next(e for e in ev if e["kind"] == "adopted") for ev in runs_events[1:]]
 
 
+def upload_kill_flown_on(runs_events: list[list[dict]]) -> None:
+    """The third kill landed before its upload verified (that run logged no upload), leaving a
+    half-written mission on board: the last restart does not take it for its own plan and flies on."""
+    assert not any(e["kind"] == "upload" for e in runs_events[2]), runs_events[2]
+    adopted = adoptions(runs_events)
+    assert adopted[2]["how"] in ("unknown_mission", "state_uploading"), adopted
+    assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
+
+
 def mid_upload(received: Callable[[str], int]) -> Callable[[], Callable[[], bool]]:
     """A kill point: an upload has begun and two of its items have gone out (``received`` counts the
     message types the companion sent the autopilot)."""
@@ -181,9 +190,7 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
     assert adopted[1]["obstacles"] >= 1, adopted
     resumed = next(e for e in runs_events[2] if e["kind"] == "resume_route")
     assert "TP 11" == resumed["order"][0], resumed
-    assert not any(e["kind"] == "upload" for e in runs_events[2]), runs_events[2]
-    assert adopted[2]["how"] in ("unknown_mission", "state_uploading"), adopted
-    assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
+    upload_kill_flown_on(runs_events)
 
 
 @pytest.mark.sitl
@@ -226,11 +233,7 @@ def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, 
     adopted = adoptions(runs_events)
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
-    # Killed with ArduPlane holding a half-written mission (no upload of that run finished): the last
-    # restart does not take it for its own plan and flies the route on.
-    assert not any(e["kind"] == "upload" for e in runs_events[2]), runs_events[2]
-    assert adopted[2]["how"] in ("unknown_mission", "state_uploading"), adopted
-    assert any(e["kind"] == "resume_route" for e in runs_events[3]), adopted
+    upload_kill_flown_on(runs_events)
 
 
 PLAIN = REPO / "config" / "scenarios" / "no_obstacle.toml"

@@ -47,7 +47,7 @@ def moved_home_scenario(repo: Path, tmp_path: Path, name: str) -> Path:
     return path
 
 
-def start_flight(out: Path, *extra: str, scenario: str = "figure6") -> subprocess.Popen:
+def start_flight(scenario: str, out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([*PATHGUARD, "sim", "--scenario", scenario, "--out", str(out), "--json", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -75,9 +75,9 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
                                    stdout=log, stderr=subprocess.STDOUT)
         runs = []
         try:
-            runs.append(start_flight(tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
-                                     "--speedup", str(SPEEDUP), scenario="left_turn"))
-            runs.append(start_flight(tmp_path / "builtin", "--speedup", str(SPEEDUP), scenario="left_turn"))
+            runs.append(start_flight("left_turn", tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
+                                     "--speedup", str(SPEEDUP)))
+            runs.append(start_flight("left_turn", tmp_path / "builtin", "--speedup", str(SPEEDUP)))
             external = flight_summary(runs[0], tmp_path / "external")
             builtin = flight_summary(runs[1], tmp_path / "builtin")
         finally:
