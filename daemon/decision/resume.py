@@ -9,8 +9,6 @@ counts as visited.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -19,15 +17,29 @@ import numpy as np
 from pathguard.decision.active_route import Leg, RoutePlan
 from pathguard.link.missions import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
 
-STATE_VERSION = 1
+STATE_VERSION = 2
 MATCH_M = 5.0  # a waypoint this close to a TP (or Home) is that TP (or a Home pass)
+HOME_SHIFT_M = 2.0  # Home moved by less between two runs: the same flight
 
 
-def mission_fingerprint(tps_xy: np.ndarray, labels: Sequence[str]) -> str:
-    """Names the mission (its TPs, to 0.1 m in the Home frame): a state persisted for another
-    mission, or another Home, is not used."""
-    data = json.dumps([[round(float(x), 1), round(float(y), 1)] for x, y in np.asarray(tps_xy)] + list(labels))
-    return hashlib.sha256(data.encode()).hexdigest()[:16]
+def mission_identity(tps_xy: np.ndarray, labels: Sequence[str]) -> dict[str, Any]:
+    """Names the mission in the state: its TPs in the Home frame, and their labels."""
+    return {"labels": list(labels), "tps": [[round(float(x), 2), round(float(y), 2)] for x, y in np.asarray(tps_xy)]}
+
+
+def same_mission(persisted: Any, tps_xy: np.ndarray, labels: Sequence[str]) -> bool:
+    """Was the state persisted for this mission round this Home? ArduPlane moves Home to where the
+    EKF puts the aircraft when it arms, a few centimetres off the Home a first run framed the TPs
+    in, so a restart in the same flight sees them shifted by as much: within HOME_SHIFT_M they are
+    the same; another mission, or another field, is not."""
+    if not isinstance(persisted, dict) or persisted.get("labels") != list(labels):
+        return False
+    try:
+        tps = np.asarray(persisted.get("tps"), dtype=float)
+    except (TypeError, ValueError):
+        return False
+    here = np.asarray(tps_xy, dtype=float)
+    return tps.shape == here.shape and (tps.size == 0 or float(np.max(np.abs(tps - here))) <= HOME_SHIFT_M)
 
 
 def plan_to_state(plan: RoutePlan | None) -> dict[str, Any] | None:

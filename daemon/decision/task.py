@@ -37,10 +37,11 @@ from pathguard.decision.reflex import Reflex
 from pathguard.decision.reroute import Reroute, heading_vector, nearest_reachable, plan_reroute, side_of
 from pathguard.decision.resume import (
     STATE_VERSION,
-    mission_fingerprint,
+    mission_identity,
     plan_from_items,
     plan_from_state,
     plan_to_state,
+    same_mission,
     visited_before,
 )
 from pathguard.decision.route_legs import RouteLegs
@@ -142,7 +143,7 @@ class DecisionTask:
         # The turn flown now, as a restart that finds the aircraft in its GUIDED detour flies it on:
         # {"epoch", "temporary": [[x, y], ...], "next_tp", "side"}.
         self._detour: dict[str, Any] | None = None
-        self._fingerprint = mission_fingerprint(self.tps_xy, self.labels)  # names this mission in the state
+        self._mission_id = mission_identity(self.tps_xy, self.labels)  # names this mission in the state
 
     @property
     def cfg(self) -> Config:
@@ -214,7 +215,7 @@ class DecisionTask:
     # ------------------------------------------------------------------ a restart in flight
     def snapshot(self) -> dict[str, Any]:
         """What a restart needs to carry on (persisted by the daemon, see service/flight_state.py)."""
-        return {"version": STATE_VERSION, "mission": self._fingerprint, "epoch": self.epoch,
+        return {"version": STATE_VERSION, "mission": self._mission_id, "epoch": self.epoch,
                 "visited": list(self.visited), "completed": self.completed.is_set(),
                 "failsafe": self.failsafe, "plan": plan_to_state(self.plan),
                 "uploading": plan_to_state(self.mission.uploading if self.mission.uploading is not self.plan
@@ -233,9 +234,14 @@ class DecisionTask:
         are restored, and the flight carries on from MISSION_CURRENT. A mission that is neither ours
         nor readable as a route (a restart mid-upload leaves it half-written), or a GUIDED detour in
         progress, gets a fresh route from where the aircraft is, round every known obstacle."""
-        usable = bool(state) and state.get("version") == STATE_VERSION and state.get("mission") == self._fingerprint \
-            and not state.get("completed")
-        state = state if usable else {}
+        unused = None if not state else (
+            f"version {state.get('version')!r}, expected {STATE_VERSION}" if state.get("version") != STATE_VERSION
+            else "that flight completed" if state.get("completed")
+            else "another mission or Home" if not same_mission(state.get("mission"), self.tps_xy, self.labels)
+            else None)
+        if unused is not None:
+            log.warning("flight_state_unused", reason=unused)
+        state = state if state and unused is None else {}
         items = await self._download_on_board()
         s = self.vehicle.state
         self.epoch = int(state.get("epoch", 0)) + 1

@@ -171,13 +171,15 @@ async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tm
     outcome = min((e for e in h.of_kind("sga_active") + stale + overtaken if e["epoch"] == epoch), key=h.events.index)
     assert h.events.index(nn) < h.events.index(outcome)  # the NN route flew meanwhile
     assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(outcome)
-    if outcome in overtaken:
+    superseded = outcome in stale and outcome["current"] != epoch  # the retry answered after a newer obstacle
+    if outcome in overtaken or superseded:
         # A newer obstacle came while the retry ran: its own replan, by the restarted worker, flies.
         assert any(h.events.index(e) > h.events.index(outcome) for e in h.of_kind("sga_active")), outcome
     else:
         assert "replan" in k[h.events.index(retried):h.events.index(outcome)]
-    if stale:
-        assert "TPs reached meanwhile" == stale[0]["error"]
+    if outcome in stale and not superseded:
+        assert "TPs reached meanwhile" == outcome["error"]
+    if outcome in stale:
         assert epoch not in [e["epoch"] for e in h.of_kind("sga_active")]
 
 
