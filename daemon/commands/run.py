@@ -47,6 +47,8 @@ async def _run(runner, view) -> int:
     from pathguard.console.live_view import status_line
 
     runner.event_listeners.append(view.poke)
+    # Drawn as it is set: a stage over in less than a redraw period (a link up at once) is still seen.
+    runner.status_listeners.append(lambda _text: view.poke())
     async with view.shown(lambda: status_line(runner.daemon, runner.events.now() if runner.events else None,
                                               runner.last_status)):
         return await runner.run()

@@ -102,6 +102,7 @@ class Runner:
         self.tlog: TlogWriter | None = None
         self.timeline: TimelineRecorder | None = None
         self.event_listeners: list[Callable[[dict[str, Any]], None]] = []  # added to the run's event log
+        self.status_listeners: list[Callable[[str], None]] = []  # told each new status, as it is set
         self._stop_deadline: float | None = None  # monotonic: when a requested stop must be over
         self.last_status = ""
         self.worker_pid: int | None = None
@@ -126,6 +127,8 @@ class Runner:
         if text != self.last_status:
             self.last_status = text
             self.notifier.status(text)
+            for listener in self.status_listeners:
+                listener(text)
 
     def _healthy(self) -> bool:
         """What the watchdog pings for: the daemon runs (the pings come from its loop, so a stalled
