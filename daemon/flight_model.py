@@ -18,9 +18,12 @@ ROLL_TAU_S = 0.25
 CLIMB_TAU_S = 0.8
 AIRSPEED_ACCEL_M_S2 = 2.0
 AIRSPEED_DECEL_M_S2 = 1.0  # SITL's plane: ~15 s from 26 m/s at the end of the takeoff to 11 m/s
-TAKEOFF_ACCEL_M_S2 = 6.0  # SITL's plane at full throttle: 0 to 20 m/s in ~3 s on the ground
+TAKEOFF_ACCEL_M_S2 = 8.3  # SITL's plane at full throttle: 0 to 18 m/s in ~2 s on the ground
 TAKEOFF_CLIMB_ACCEL_M_S2 = 3.0  # ... and 15 to 26 m/s in the ~4 s climb to 30 m
 LANDED_DECEL_M_S2 = 3.0
+# Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it
+# (measured over its banked samples in no_obstacle), so the L1 loop banks harder for the same circle.
+TURN_EFFICIENCY = 0.74
 
 
 @dataclass
@@ -114,7 +117,8 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)
 
     v = max(state.airspeed_m_s, 0.1) * tas_ratio
-    state.heading_rad = (state.heading_rad + G_M_S2 * math.tan(state.roll_rad) / v * dt) % (2 * math.pi)
+    turn_rate = TURN_EFFICIENCY * G_M_S2 * math.tan(state.roll_rad) / v
+    state.heading_rad = (state.heading_rad + turn_rate * dt) % (2 * math.pi)
     v_h = math.sqrt(max(0.0, v * v - state.climb_m_s**2))
     state.ve_m_s = v_h * math.sin(state.heading_rad) + wind_en[0]
     state.vn_m_s = v_h * math.cos(state.heading_rad) + wind_en[1]

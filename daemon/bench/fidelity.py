@@ -92,11 +92,17 @@ def _circle_fit(xy: np.ndarray) -> float | None:
 def physics(flown: dict[str, Any]) -> dict[str, float | None]:
     """The aircraft's behaviour as the flight shows it."""
     s = airborne(flown["samples"])
-    out: dict[str, float | None] = {"turn_radius_m": None, "roll_in_s": None, "climb_rate_m_s": None,
-                                    "takeoff_distance_m": None, "upload_ms_per_item": None}
+    out: dict[str, Any] = {"turn_radius_m": None, "roll_in_s": None, "climb_rate_m_s": None,
+                           "takeoff_distance_m": None, "upload_ms_per_item": None, "takeoff_turn": None}
     if len(s) < 10:
         return out
     t, xy, alt, roll = s[:, 0], s[:, 1:3], s[:, 3], s[:, 4]
+    # The first turn after the climb-out: back over Home, dead astern, it goes either way on ArduPlane
+    # (a sub-metre drift of the climb decides), and a flight that turned the other way is ~2 turn
+    # diameters off the other for the length of that turn.
+    banked = np.flatnonzero((alt >= flown["takeoff_alt_m"] - 5.0) & (np.abs(roll) > 20.0))
+    if len(banked):
+        out["takeoff_turn"] = "right" if roll[banked[0]] > 0 else "left"
     limit = flown["bank_limit_deg"]
     steady = np.abs(roll) >= 0.85 * limit
     if steady.any():
@@ -140,15 +146,16 @@ def compare(name: str, builtin: dict[str, Any], sitl: dict[str, Any]) -> dict[st
         return round(100.0 * abs(x - ref) / ref, 1) if ref else None
 
     track = track_distance_m(airborne(builtin["samples"]), airborne(sitl["samples"]))
+    pa, pb = physics(builtin), physics(sitl)
     diff = {"time_diff_pct": pct(a["flight_time_s"], b["flight_time_s"]),
-            "distance_diff_pct": pct(a["distance_m"], b["distance_m"]), "track_m": track}
+            "distance_diff_pct": pct(a["distance_m"], b["distance_m"]), "track_m": track,
+            "same_takeoff_turn": pa["takeoff_turn"] is not None and pa["takeoff_turn"] == pb["takeoff_turn"]}
     met = {"same_outcome": all(same.values()),
            "time": diff["time_diff_pct"] is not None and diff["time_diff_pct"] <= TARGETS["time_diff_pct"],
            "distance": diff["distance_diff_pct"] is not None
            and diff["distance_diff_pct"] <= TARGETS["distance_diff_pct"],
            "track": track["p95"] is not None and track["p95"] <= TARGETS["track_p95_m"]}
-    return {"scenario": name, "same": same, **diff, "builtin": {**a, **physics(builtin)},
-            "sitl": {**b, **physics(sitl)}, "targets_met": met}
+    return {"scenario": name, "same": same, **diff, "builtin": {**a, **pa}, "sitl": {**b, **pb}, "targets_met": met}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -171,5 +178,6 @@ def main(args: argparse.Namespace) -> int:
         for r in rows:
             common.say(f"{r['scenario']:12s} same outcome {r['targets_met']['same_outcome']}  "
                        f"time {r['time_diff_pct']} %  distance {r['distance_diff_pct']} %  "
-                       f"track p95 {r['track_m']['p95']} m")
+                       f"track p95 {r['track_m']['p95']} m  takeoff turn {r['builtin']['takeoff_turn']}/"
+                       f"{r['sitl']['takeoff_turn']}")
     return 0

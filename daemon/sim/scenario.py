@@ -130,7 +130,7 @@ class VehicleSpec:
         "further ArduPlane parameters by name, e.g. { FS_GCS_ENABL = 1, STICK_MIXING = 0 }"))
     # The airframe at full throttle: ArduPlane's NAV_TAKEOFF runs at full throttle, past AIRSPEED_MAX and
     # TECS_CLMB_MAX (SITL's plane: 0 to 20 m/s in ~3 s on the ground, ~7.5 m/s climb, ~28 m/s at 30 m).
-    takeoff_airspeed_m_s: float = field(default=28.0, metadata=meta(
+    takeoff_airspeed_m_s: float = field(default=29.0, metadata=meta(
         "airspeed reached in the full-throttle takeoff climb (built-in simulator; SITL's plane: ~28)", min=3.0,
         max=80.0))
     takeoff_climb_m_s: float = field(default=7.5, metadata=meta(

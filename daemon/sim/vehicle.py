@@ -75,6 +75,10 @@ class NavTarget:
     loiter_last_bearing: float | None = None
     loiter_time_s: float = 0.0
     heading_rad: float = 0.0
+    # False: flown straight at the target from wherever the aircraft is (A = current_loc in every
+    # AP_L1_Control::update_waypoint), as ArduPlane flies the first waypoint after a takeoff, a mode
+    # change or a MISSION_SET_CURRENT; True: along the leg from prev_en.
+    crosstrack: bool = True
 
 
 class RcInput:
@@ -133,14 +137,14 @@ class Sticks:
     any_override: bool = False
 
 
-LIFTOFF_FRACTION = 0.6  # of the takeoff airspeed: SITL's plane leaves the ground at ~15 m/s
+LIFTOFF_FRACTION = 0.69  # of the takeoff airspeed: SITL's plane leaves the ground at ~20 m/s
 
 
 class Vehicle:
     """One simulated ArduPlane: call ``step(dt, now_wall)``; drain ``events`` for the radio."""
 
     def __init__(self, frame: LocalFrame, params: Params, wind: Wind, heading_deg: float = 0.0, *,
-                 takeoff_airspeed_m_s: float = 28.0, takeoff_climb_m_s: float = 7.5) -> None:
+                 takeoff_airspeed_m_s: float = 29.0, takeoff_climb_m_s: float = 7.5) -> None:
         self.frame = frame
         # The airframe at full throttle, as NAV_TAKEOFF flies it (past AIRSPEED_MAX and TECS_CLMB_MAX).
         self.takeoff_airspeed_m_s = takeoff_airspeed_m_s
@@ -154,6 +158,7 @@ class Vehicle:
         self.mission: list[MissionItem] = [home_item(frame.lat_deg, frame.lon_deg, frame.alt_m)]
         self.mission_index = 0
         self.mission_started = False
+        self.next_wp_crosstrack = False  # Plane starts a mission without cross-tracking
         self.nav = NavTarget("idle")
         self.guided = NavTarget("idle")
         self.loiter = NavTarget("idle")
@@ -177,6 +182,7 @@ class Vehicle:
             return True  # Plane::set_mode: already in that mode, nothing is re-entered
         self.mode = new
         self.airspeed_target_m_s = self.params["AIRSPEED_CRUISE"]  # Mode::enter: new_airspeed_cm = -1
+        self.next_wp_crosstrack = False  # Mode::enter: "don't cross-track when starting a mission"
         if new == Mode.AUTO:
             self._start_or_resume()
         elif new == Mode.LOITER or new == Mode.CIRCLE:
@@ -231,6 +237,7 @@ class Vehicle:
         self.mission_index = seq
         self.mission_started = True
         self.events.append(("current", seq))
+        self.next_wp_crosstrack = False  # GCS_MAVLINK_Plane::handle_mission_set_current
         if self.mode == Mode.AUTO:
             self._start_command(seq, prev_en=(self.state.e_m, self.state.n_m))
         return True
@@ -374,7 +381,7 @@ class Vehicle:
             pitch_max = math.radians(p["PTCH_LIM_MAX_DEG"])
             return 0.0, min(self.takeoff_climb_m_s, st.airspeed_m_s * math.sin(pitch_max))
         if target.kind in ("wp", "land"):
-            carrot = flight.track_carrot(pos, target.prev_en, target.target_en, l1)
+            carrot = flight.track_carrot(pos, target.prev_en if target.crosstrack else pos, target.target_en, l1)
             bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
         elif target.kind == "loiter":
             carrot = flight.loiter_carrot(pos, target.target_en, target.radius_m, target.clockwise, l1)
@@ -453,7 +460,12 @@ class Vehicle:
                                  heading_rad=self.state.heading_rad)
         elif item.command == NAV_WAYPOINT:
             accept = item.param2 if item.param2 > 0 else p["WP_RADIUS"]
-            self.nav = NavTarget("wp", en, prev, alt, accept_m=accept, seq=seq, command=item.command)
+            # Plane::set_next_WP: without cross-tracking the leg starts where the aircraft is, and the next one tracks.
+            crosstrack, self.next_wp_crosstrack = self.next_wp_crosstrack, True
+            if not crosstrack:
+                prev = (self.state.e_m, self.state.n_m)
+            self.nav = NavTarget("wp", en, prev, alt, accept_m=accept, seq=seq, command=item.command,
+                                 crosstrack=crosstrack)
         elif item.command == NAV_RETURN_TO_LAUNCH:
             # Plane::start_command: set_mode(mode_rtl, ModeReason::MISSION_CMD), seen on SITL as RTL at the item.
             rtl_alt = p["RTL_ALTITUDE"] if p["RTL_ALTITUDE"] >= 0 else self.state.u_m
@@ -474,6 +486,7 @@ class Vehicle:
             done = not st.on_ground and st.u_m >= nav.alt_m - 0.05
             if done:
                 self.text(SEV_INFO, f"Takeoff complete at {st.u_m:.2f}m")
+                self.next_wp_crosstrack = False  # Plane::verify_takeoff
         elif nav.kind == "wp":
             dist = math.hypot(nav.target_en[0] - pos[0], nav.target_en[1] - pos[1])
             if dist <= nav.accept_m:

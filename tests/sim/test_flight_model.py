@@ -32,7 +32,7 @@ def airborne(speed: float = 10.0) -> AircraftState:
 
 @pytest.mark.parametrize(("speed", "bank_deg"), [(10.0, 45.0), (10.0, 30.0), (14.0, 20.0)])
 def test_turn_radius_matches_bank(speed, bank_deg):
-    """A steady coordinated turn has radius v²/(g·tan(bank))."""
+    """A steady turn at a bank has SITL's radius: v²/(k·g·tan(bank)), k its measured turn efficiency."""
     st = airborne(speed)
     demand = Demand(math.radians(bank_deg), 0.0, speed)
     for _ in range(500):
@@ -41,7 +41,7 @@ def test_turn_radius_matches_bank(speed, bank_deg):
     for _ in range(3000):
         flight.step(st, demand, LIMITS, (0.0, 0.0), 0.02)
         pts.append((st.e_m, st.n_m))
-    expected = speed**2 / (flight.G_M_S2 * math.tan(math.radians(bank_deg)))
+    expected = speed**2 / (flight.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(bank_deg)))
     assert round(expected, 2) == round(circle_radius(np.array(pts)), 2)
 
 
@@ -77,7 +77,7 @@ def test_fbwa_full_roll_override_turns_at_the_bank_limit():
         if k > 1000:
             pts.append((v.state.e_m, v.state.n_m))
     true_speed = 10.0 * flight.eas2tas(v.frame.alt_m + 100.0)  # ArduPlane holds equivalent airspeed
-    expected = true_speed**2 / (flight.G_M_S2 * math.tan(math.radians(45.0)))
+    expected = true_speed**2 / (flight.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(45.0)))
     assert round(expected, 1) == round(circle_radius(np.array(pts)), 1)
 
 
@@ -117,3 +117,53 @@ def test_l1_guidance_converges_onto_the_track():
         carrot = flight.track_carrot((st.e_m, st.n_m), (0.0, 0.0), (0.0, 10000.0), 40.0)
         flight.step(st, Demand(flight.bank_to_carrot(st, carrot, 40.0), 0.0, 10.0), LIMITS, (0.0, 0.0), 0.02)
     assert 0.0 == round(st.e_m)
+
+
+def _flying_auto(waypoints_en: list[tuple[float, float]]) -> Vehicle:
+    """A vehicle in the air heading north at (0, 0), its mission the waypoints (Home first, then NAV_WAYPOINTs)."""
+    from pathguard.sim.mission import MissionItem
+
+    frame = LocalFrame(*DEFAULT_HOME)
+    v = Vehicle(frame, Params(), Wind())
+    v.state = airborne()
+    v.armed = True
+    items = [MissionItem(0, 0, 16, 1, 1, 0, 0, 0, 0, 0, 0, 0.0, 0)]
+    for k, (e, n) in enumerate(waypoints_en, start=1):
+        lat, lon, _ = (float(c) for c in frame.to_geodetic(np.array([e, n, 0.0])))
+        items.append(MissionItem(k, 3, 16, 0, 1, 0, 15.0, 0, 0, round(lat * 1e7), round(lon * 1e7), 100.0, 0))
+    v.replace_mission(items)
+    return v
+
+
+def test_the_first_waypoint_after_a_mode_change_or_set_current_is_flown_from_where_the_aircraft_is():
+    """ArduPlane's Plane::set_next_WP: after entering AUTO (or a MISSION_SET_CURRENT, or a takeoff) the
+    waypoint is flown straight at from wherever the aircraft is, every step, not along a line; the
+    waypoint after it tracks the leg from the one before."""
+    v = _flying_auto([(300.0, 0.0), (300.0, 300.0), (0.0, 300.0)])
+    v.set_mode(Mode.AUTO)
+    assert (1, False) == (v.nav.seq, v.nav.crosstrack)
+    for _ in range(400):  # turning east towards item 1: the line it aims along moves with it
+        v.step(0.05, now_wall=0.0)
+    assert v.nav.seq == 1 and not v.nav.crosstrack
+    while v.nav.seq == 1:
+        v.step(0.05, now_wall=0.0)
+    assert (2, True) == (v.nav.seq, v.nav.crosstrack)
+    assert v.nav.prev_en == pytest.approx((300.0, 0.0), abs=0.5)  # the leg from item 1
+    v.set_current(3)
+    assert (3, False) == (v.nav.seq, v.nav.crosstrack)
+    assert v.nav.prev_en == pytest.approx((v.state.e_m, v.state.n_m))
+
+
+def test_flown_straight_at_a_waypoint_the_track_does_not_come_back_to_the_first_line():
+    """Heading north with the waypoint 400 m east: flown at from where it is (ArduPlane), the aircraft
+    turns and goes straight for it, so halfway it is still off the line from where it started; held
+    to that line (cross-tracking) it would be back on it by then."""
+    def offset_halfway(crosstrack: bool) -> float:
+        v = _flying_auto([(400.0, 0.0)])
+        v.set_mode(Mode.AUTO)
+        v.nav.crosstrack = crosstrack
+        while v.state.e_m < 200.0:
+            v.step(0.05, now_wall=0.0)
+        return v.state.n_m
+
+    assert offset_halfway(False) > 4.0 > 1.0 > abs(offset_halfway(True))

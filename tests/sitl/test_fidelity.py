@@ -35,6 +35,21 @@ def test_turn_radius_is_fitted_from_the_flown_circle():
     assert 49.0 == pytest.approx(physics(flown)["turn_radius_m"], abs=0.1)
 
 
+def test_the_turn_after_the_takeoff_is_told_by_its_side():
+    """The first bank past 20 degrees once near the takeoff height: right for positive roll, left for negative;
+    a bank on the takeoff run does not count."""
+    s = samples(np.column_stack([np.zeros(60), np.linspace(0, 300, 60)]))
+    s[:, 3] = np.linspace(0.0, 40.0, 60)
+    s[5, 4] = 30.0  # low, on the climb
+    s[50:, 4] = -35.0
+    flown = {"samples": s, "bank_limit_deg": 45.0, "takeoff_alt_m": 30.0, "events": []}
+    assert "left" == physics(flown)["takeoff_turn"]
+    s[50:, 4] = 35.0
+    assert "right" == physics(flown)["takeoff_turn"]
+    s[:, 4] = 0.0
+    assert physics(flown)["takeoff_turn"] is None
+
+
 @pytest.mark.sitl
 @pytest.mark.slow
 async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(sitl_binary):
@@ -55,3 +70,4 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
         assert all(measured[k] is not None for k in ("turn_radius_m", "climb_rate_m_s", "takeoff_distance_m",
                                                      "upload_ms_per_item")), measured
     assert row["track_m"]["p95"] is not None
+    assert {row["builtin"]["takeoff_turn"], row["sitl"]["takeoff_turn"]} <= {"left", "right"}, row

@@ -17,7 +17,7 @@ from pathguard.testing import ArduPlaneSitl, SimHarness
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon: checked in every flight below
+SPEEDUP = 10.0  # SITL keeps its clock at 10x on 2 cores beside the daemon: checked in every flight below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
