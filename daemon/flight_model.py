@@ -1,9 +1,10 @@
 """Kinematic fixed-wing flight model and L1-style guidance, in the local ENU frame around Home.
 
-The aircraft flies coordinated turns: heading rate = g·tan(bank)/V, so a steady bank gives the
-turn radius r = V²/(g·tan(bank)) exactly. Bank follows its demand with a rate limit and a short
-lag, climb rate and airspeed follow theirs within the TECS climb/sink and airspeed limits, and
-wind adds to the air-relative velocity. Pure arithmetic: deterministic for a given seed.
+The aircraft turns at heading rate k·g·tan(bank)/V, k = TURN_EFFICIENCY as measured on ArduPlane SITL's
+plane (a coordinated turn has k = 1), so a steady bank gives the turn radius r = V²/(k·g·tan(bank)).
+Bank follows its demand with a rate limit and a short lag, climb rate and airspeed follow theirs
+within the TECS climb/sink and airspeed limits, and wind adds to the air-relative velocity. Pure
+arithmetic: deterministic for a given seed.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ LANDED_DECEL_M_S2 = 3.0
 # Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it
 # (measured over its banked samples in no_obstacle), so the L1 loop banks harder for the same circle.
 TURN_EFFICIENCY = 0.74
+DEAD_ASTERN = 1e-9  # |sin| of the angle off astern within which a target counts as dead astern
 
 
 @dataclass
@@ -162,7 +164,12 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
     if math.hypot(de, dn) < 1e-6:
         return 0.0
     # Signed angle from the velocity to the carrot, positive clockwise (turn right).
-    eta = math.atan2(ve * dn - vn * de, ve * de + vn * dn) * -1.0
+    cross, dot = ve * dn - vn * de, ve * de + vn * dn
+    if dot < 0.0 and abs(cross) <= DEAD_ASTERN * v * math.hypot(de, dn):
+        # Dead astern, as the turn back over Home after a straight takeoff is: rounding would pick the side.
+        # Right, as AP_L1_Control's atan2(+0, -1) does and as SITL's plane turned in 9 of 12 such flights.
+        return math.atan(4.0 * damping * damping * v * v / l1_m / G_M_S2)
+    eta = math.atan2(cross, dot) * -1.0
     eta = max(-math.pi / 2, min(math.pi / 2, eta))
     accel = 4.0 * damping * damping * v * v / l1_m * math.sin(eta)
     return math.atan(accel / G_M_S2)
