@@ -79,9 +79,18 @@ def test_the_l1_guidance_widens_the_turn_of_a_fast_aircraft():
 
 
 def test_the_simulated_guidance_flies_the_l1_circle():
-    """The built-in simulator's L1 steering, a carrot always 90 degrees off, settles on T v / (4 pi zeta)."""
+    """The built-in simulator's L1 steering, a carrot always 90 degrees off, asks for the circle T v / (4 pi zeta);
+    its plane, turning at TURN_EFFICIENCY of the coordinated rate (as SITL's does), flies it 1/k as wide."""
     from pathguard.aircraft import l1_turn_radius_m
-    from pathguard.flight_model import AircraftState, Demand, Limits, bank_to_carrot, l1_distance_m, step
+    from pathguard.flight_model import (
+        TURN_EFFICIENCY,
+        AircraftState,
+        Demand,
+        Limits,
+        bank_to_carrot,
+        l1_distance_m,
+        step,
+    )
 
     st = AircraftState(u_m=100.0, airspeed_m_s=22.0, on_ground=False, vn_m_s=22.0)
     limits = Limits(math.radians(65.0), 3.0, 4.0, 10.0, 30.0)
@@ -95,4 +104,4 @@ def test_the_simulated_guidance_flies_the_l1_circle():
             pts.append((st.e_m, st.n_m))
     p = np.array(pts)
     radius = float(np.mean(np.hypot(*(p - p.mean(axis=0)).T)))
-    assert l1_turn_radius_m(22.0, 15.0, 0.75) == pytest.approx(radius, rel=0.01)
+    assert l1_turn_radius_m(22.0, 15.0, 0.75) / TURN_EFFICIENCY == pytest.approx(radius, rel=0.01)
