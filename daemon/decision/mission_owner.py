@@ -92,9 +92,13 @@ class MissionOwner:
             if result.outcome in ("superseded", "closed") or plan.epoch != self.epoch:
                 return False
             self.upload_retries += 1  # a NACK or a timeout may be passing: once more before giving up
-        if self.link_loitered() and (self.pending is None or self.pending[1] is not None):
-            # The link parked the aircraft in LOITER (AUTO would have flown an unverified mission):
-            # the tick uploads the newest such plan again and resumes AUTO at the item it was flying.
+        if self.link_loitered():
+            # The link parked the aircraft in LOITER (AUTO would have flown an unverified mission): the
+            # tick uploads the newest such plan again and resumes AUTO at the item it was flying. A whole
+            # route still to follow the head that flew (pending with no item) is that plan: extending it
+            # alone, keeping the item current, would leave the aircraft circling in LOITER.
+            if self.pending is not None and self.pending[1] is None:
+                plan = self.pending[0]
             seq = self.seq_in(plan, self.plan, self.auto_seq or 1) if self.plan is not None else 1
             self.pending, self.pending_try_t = (plan, seq), time.monotonic()
             self.events.emit("upload_failed_loiter", source=plan.source, epoch=plan.epoch, resume_seq=seq)

@@ -112,6 +112,29 @@ async def test_a_failed_upload_that_the_link_answered_with_loiter_is_kept_to_ret
     assert owner.pending is not None and (new, 2) == owner.pending
 
 
+async def test_a_failed_upload_in_auto_while_a_whole_route_waits_keeps_that_route_to_resume_auto(
+        sim_rig: Rig) -> None:
+    """The NN head flies in AUTO and the whole NN route waits to extend it (pending with no item); the
+    SGA upload fails and the link answers with LOITER: the whole route is kept to upload with the item
+    being flown, so the retry resumes AUTO instead of extending in LOITER."""
+    v, sim = sim_rig.vehicle, sim_rig.sim
+    await v.wait_ready()
+    owner = MissionOwner(Config(), v, EventLog())
+    head = tour(owner, 0, takeoff=True)
+    assert await owner.activate(head, takeoff=True)
+    await v.arm()
+    await owner.resume_auto(2)
+    await v.wait_for(lambda s: s.custom_mode == PlaneMode.AUTO, 3.0, "AUTO")
+    owner.auto_seq = 2
+    whole = tour(owner, 0, takeoff=True, alt=60.0)
+    owner.pending = (whole, None)
+    v.last_verified_mission = None  # nothing to fall back on
+    sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=100)
+    assert not await owner.activate(tour(owner, 0, takeoff=False, alt=80.0))
+    await v.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+    assert (whole, 2) == owner.pending
+
+
 async def test_a_mission_the_link_finds_changed_after_a_reboot_is_put_back_by_the_owner(sim_rig: Rig) -> None:
     """The autopilot reboots and loses its mission: the link reports the change, and the owner (alone)
     uploads the plan in force again, verified; with nothing new reported it uploads nothing."""
