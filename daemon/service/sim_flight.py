@@ -385,16 +385,34 @@ class SimFlight:
                     tg.create_task(self._one_fault(spec))
 
     async def _one_fault(self, spec: Any) -> None:
+        applied = False
         if spec.trigger is not None:
             while self.events is None:
                 await asyncio.sleep(0.01)
-            await self.events.wait_for(TRIGGERS[spec.trigger], timeout=TRIGGER_TIMEOUT_S)
+            trigger = TRIGGERS[spec.trigger]
+
+            def at_trigger(event: dict[str, Any]) -> None:
+                # A NACK with no delay is armed as the trigger is emitted: the upload the same detection
+                # starts a few milliseconds later must meet it, not outrun a task still waking up.
+                nonlocal applied
+                if not applied and event["kind"] == trigger:
+                    applied = True
+                    self.apply_fault(spec)
+
+            if not spec.delay_s and spec.kind == "upload_reject":
+                self.events.listeners.append(at_trigger)
+            try:
+                await self.events.wait_for(trigger, timeout=TRIGGER_TIMEOUT_S)
+            finally:
+                if at_trigger in self.events.listeners:
+                    self.events.listeners.remove(at_trigger)
             await asyncio.sleep(spec.delay_s / self.speedup)
         else:
             while self.now_s() < spec.at_s:
                 await asyncio.sleep(0.01)
         record = {"fault": spec.kind, "sim_t_s": round(self.now_s(), 2), "duration_s": spec.duration_s}
-        self.apply_fault(spec)
+        if not applied:
+            self.apply_fault(spec)
         self.faults.append(record)
         self.events.emit("fault_injected", **record)
 
