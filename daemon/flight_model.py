@@ -168,8 +168,9 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
     if dot < 0.0 and abs(cross) <= DEAD_ASTERN * v * math.hypot(de, dn):
         # Dead astern, as the turn back over Home after a straight takeoff is: rounding would pick the side.
         # Right, as AP_L1_Control's atan2(+0, -1) does and as SITL's plane turned in 9 of 12 such flights.
-        return math.atan(4.0 * damping * damping * v * v / l1_m / G_M_S2)
-    eta = math.atan2(cross, dot) * -1.0
+        eta = math.pi / 2
+    else:
+        eta = math.atan2(cross, dot) * -1.0
     eta = max(-math.pi / 2, min(math.pi / 2, eta))
     accel = 4.0 * damping * damping * v * v / l1_m * math.sin(eta)
     return math.atan(accel / G_M_S2)

@@ -91,23 +91,33 @@ async def test_keep_place_keeps_the_flown_item_across_a_renumbered_upload(sim_ri
     assert await sim.async_wait_until(lambda t: t.mission_current == 2, 5.0)
 
 
+async def flying_auto(rig: Rig, seq: int) -> MissionOwner:
+    """An owner whose verified tour (with a takeoff) the armed aircraft flies in AUTO at item ``seq``."""
+    v = rig.vehicle
+    await v.wait_ready()
+    owner = MissionOwner(Config(), v, EventLog())
+    assert await owner.activate(tour(owner, 0, takeoff=True), takeoff=True)
+    await v.arm()
+    await owner.resume_auto(seq)
+    await v.wait_for(lambda s: s.custom_mode == PlaneMode.AUTO, 3.0, "AUTO")
+    owner.auto_seq = seq
+    return owner
+
+
+async def fails_into_loiter(rig: Rig, owner: MissionOwner, plan: RoutePlan) -> None:
+    """``plan``'s upload and the fallback NACKed in AUTO: the link switches to LOITER."""
+    rig.vehicle.last_verified_mission = None  # nothing to fall back on
+    rig.sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=100)
+    assert not await owner.activate(plan)
+    await rig.vehicle.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+
+
 async def test_a_failed_upload_that_the_link_answered_with_loiter_is_kept_to_retry(sim_rig: Rig) -> None:
     """In AUTO, every upload and the fallback NACKed: the link switches to LOITER, and the owner keeps
     the plan as pending with the item being flown, renumbered for the new plan."""
-    v, sim = sim_rig.vehicle, sim_rig.sim
-    await v.wait_ready()
-    owner = MissionOwner(Config(), v, EventLog())
-    old = tour(owner, 0, takeoff=True)
-    assert await owner.activate(old, takeoff=True)
-    await v.arm()
-    await owner.resume_auto(3)
-    await v.wait_for(lambda s: s.custom_mode == PlaneMode.AUTO, 3.0, "AUTO")
-    owner.auto_seq = 3
-    v.last_verified_mission = None  # nothing to fall back on
-    sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=100)
+    owner = await flying_auto(sim_rig, 3)
     new = tour(owner, 0, takeoff=False, alt=80.0)
-    assert not await owner.activate(new)
-    await v.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+    await fails_into_loiter(sim_rig, owner, new)
     assert owner.link_loitered()
     assert owner.pending is not None and (new, 2) == owner.pending
 
@@ -117,21 +127,10 @@ async def test_a_failed_upload_in_auto_while_a_whole_route_waits_keeps_that_rout
     """The NN head flies in AUTO and the whole NN route waits to extend it (pending with no item); the
     SGA upload fails and the link answers with LOITER: the whole route is kept to upload with the item
     being flown, so the retry resumes AUTO instead of extending in LOITER."""
-    v, sim = sim_rig.vehicle, sim_rig.sim
-    await v.wait_ready()
-    owner = MissionOwner(Config(), v, EventLog())
-    head = tour(owner, 0, takeoff=True)
-    assert await owner.activate(head, takeoff=True)
-    await v.arm()
-    await owner.resume_auto(2)
-    await v.wait_for(lambda s: s.custom_mode == PlaneMode.AUTO, 3.0, "AUTO")
-    owner.auto_seq = 2
+    owner = await flying_auto(sim_rig, 2)
     whole = tour(owner, 0, takeoff=True, alt=60.0)
     owner.pending = (whole, None)
-    v.last_verified_mission = None  # nothing to fall back on
-    sim.reject_mission_item(2, mavlink.MAV_MISSION_ERROR, count=100)
-    assert not await owner.activate(tour(owner, 0, takeoff=False, alt=80.0))
-    await v.wait_for(lambda s: s.custom_mode == PlaneMode.LOITER, 3.0, "LOITER")
+    await fails_into_loiter(sim_rig, owner, tour(owner, 0, takeoff=False, alt=80.0))
     assert (whole, 2) == owner.pending
 
 
