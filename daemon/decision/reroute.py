@@ -1,7 +1,9 @@
 """The tactical layer: the NN reroute around an obstacle just seen.
 
 Temporary TPs pass the (inflated) obstacle on the chosen side: one abreast of its near edge,
-one past its far edge, both ``offset_m`` outside it. Then the route goes to the nearest
+one past its far edge, both ``offset_m`` outside it. The first is never beyond the face the
+beam met, less the safety radius: one return says nothing of how far a face runs to the side
+(a wall), so the turn toward it must not cross where that face would stand. Then the route goes to the nearest
 remaining TP whose leg does not cross the obstacle, and on by nearest neighbour, ending at Home
 (Figure 6: TP 11 instead of TP 1, which lies behind the obstacle). When Table 1 leaves the side
 open (both sides clear), the side is the one toward that TP.
@@ -34,8 +36,9 @@ def side_of(position_xy, heading_deg: float, target_xy) -> Side:
 
 
 def temporary_tps(position_xy, heading_deg: float, circle: tuple[float, float, float], side: Side,
-                  offset_m: float) -> np.ndarray:
-    """Two points that take the aircraft past ``circle`` (x, y, inflated radius) on ``side``."""
+                  offset_m: float, face_m: float | None = None) -> np.ndarray:
+    """Two points that take the aircraft past ``circle`` (x, y, inflated radius) on ``side``; the first
+    no further ahead than ``face_m`` (how far ahead the face seen stands, less a margin) when given."""
     pos = np.asarray(position_xy, dtype=float)
     centre = np.array(circle[:2], dtype=float)
     radius = float(circle[2])
@@ -45,7 +48,10 @@ def temporary_tps(position_xy, heading_deg: float, circle: tuple[float, float, f
     axis = axis / norm if norm > 1e-6 else heading_vector(heading_deg)
     right = np.array([axis[1], -axis[0]])
     lateral = (radius + offset_m) * (right if side == "right" else -right)
-    abreast = centre - axis * radius * 0.5 + lateral
+    along = norm - radius * 0.5
+    if face_m is not None:
+        along = min(along, max(0.0, face_m))
+    abreast = pos + axis * along + lateral
     beyond = centre + axis * radius + lateral
     return np.vstack([abreast, beyond])
 
@@ -73,20 +79,20 @@ def nearest_reachable(from_xy, points_xy: np.ndarray, circle: tuple[float, float
 
 
 def plan_reroute(position_xy, heading_deg: float, circle: tuple[float, float, float],
-                 remaining_xy: np.ndarray, side: Side | None, offset_m: float) -> Reroute:
+                 remaining_xy: np.ndarray, side: Side | None, offset_m: float, face_m: float | None = None) -> Reroute:
     """Temporary TPs on ``side`` and the TP to rejoin at: the nearest one reachable without crossing
     the obstacle. With ``side`` None (Table 1 leaves it open) the side is the one toward that TP.
     The second temporary TP (past the far edge) is kept only when the leg from the first to that
-    TP would still cross the obstacle."""
+    TP would still cross the obstacle. ``face_m``: see ``temporary_tps``."""
     if not len(remaining_xy):
         side = side or "left"
-        return Reroute(side, temporary_tps(position_xy, heading_deg, circle, side, offset_m), -1)
+        return Reroute(side, temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m), -1)
     if side is None:
         next_tp = nearest_reachable(position_xy, remaining_xy, circle)
         side = side_of(position_xy, heading_deg, remaining_xy[next_tp])
-        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m)
+        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m)
     else:
-        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m)
+        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m)
         next_tp = nearest_reachable(temp[-1], remaining_xy, circle)
     leg = segments_clear(temp[:1], remaining_xy[next_tp][None, :], np.array([circle[:2]]), np.array([circle[2]]))
     return Reroute(side, temp[:1] if leg.all() else temp, next_tp)

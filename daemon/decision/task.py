@@ -64,6 +64,8 @@ URGENT_FRACTION = 0.6  # an obstacle this close (fraction of block range) re-tri
 CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
+ROUTE_AHEAD_M = 150.0  # how far along the route in force the map is checked each tick
+OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
 
 
 @dataclass
@@ -88,6 +90,32 @@ class Latencies:
     def summary(self) -> dict[str, Any]:
         return {"reading_to_command": percentiles_ms(self.reflex), "reading_to_nn_accepted": percentiles_ms(self.nn),
                 "reading_to_sga_active": percentiles_ms(self.sga)}
+
+
+def _clip(route_xy: np.ndarray, length_m: float) -> np.ndarray:
+    """The polyline's first ``length_m``."""
+    out, left = [route_xy[0]], length_m
+    for a, b in itertools.pairwise(route_xy):
+        d = float(np.hypot(*(b - a)))
+        if d >= left:
+            out.append(a + (b - a) * (left / max(d, 1e-9)))
+            break
+        out.append(b)
+        left -= d
+    return np.array(out)
+
+
+def open_side(sweep: Any) -> str | None:
+    """With both side sectors clear, the side whose beam meets nothing (or meets it further off,
+    by more than OPEN_SIDE_M): what the head saw runs on toward the other side. None: no evidence."""
+    ranges = {}
+    for name in ("left", "right"):
+        sector = sweep[name]
+        r = sector.range_m if sector.valid and not sector.ground and sector.range_m is not None else math.inf
+        ranges[name] = r if math.isfinite(r) else math.inf
+    if ranges["left"] == ranges["right"] or abs(ranges["left"] - ranges["right"]) < OPEN_SIDE_M:
+        return None
+    return "left" if ranges["left"] > ranges["right"] else "right"
 
 
 def _reversed_is_file_order(order: list[int]) -> bool:
@@ -130,6 +158,7 @@ class DecisionTask:
         self.replans = 0
         self._flow: asyncio.Task | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
+        self._route_told: set[int] = set()  # obstacles found on the route in force (once each)
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
@@ -484,6 +513,32 @@ class DecisionTask:
                          trigger="track", obstacle=obstacle.id, along_m=round(edge_m, 1))
         self._tell()
 
+    def _check_route(self, s: VehicleState, flying: bool) -> None:
+        """The route in force, from where the aircraft is over the next ROUTE_AHEAD_M, passes a mapped
+        obstacle closer than the safety radius (the map grew: a wall's next link, a face the side beams
+        have seen since the route was planned): a new route from here round every known obstacle,
+        before the head beam has to find it at its last moment. Each obstacle does this once, while
+        its edge is still further off than the head's block distance."""
+        if not flying or self.plan is None or s.custom_mode != PlaneMode.AUTO or not math.isfinite(s.e_m) \
+                or (self._flow is not None and not self._flow.done()) or not self.remaining:
+            return
+        route = _clip(np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)]), ROUTE_AHEAD_M)
+        safety, reach = self.cfg.avoidance.safety_radius_m, self.reader.threshold_m("head")
+        # Closer in than the head's block distance, the head beam and Table 1 answer (a route planned
+        # from here could not turn in time either).
+        hit = [o for o in self.obstacles.obstacles if o.id not in self._route_told
+               and o.surface_distance(s.e_m, s.n_m) > reach
+               and route_blocked(route, [(o.x_m, o.y_m, o.radius_m + safety)])]
+        if not hit:
+            return
+        self._route_told |= {o.id for o in hit}
+        self._open_epoch()
+        self._cancel_flow()
+        self.manoeuvre = None
+        self.events.emit("route_blocked", epoch=self.epoch, obstacles=[o.id for o in hit])
+        self._flow = asyncio.create_task(self._resume_route("mapped obstacle on the route"), name="reroute")
+        self._flow.add_done_callback(self._flow_done)
+
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
         (not their safety margin: close in, the aircraft may already be inside that)?"""
@@ -502,7 +557,7 @@ class DecisionTask:
         self._tell()  # a flow that ended before its reflex went out still logs what caused it
         if not task.cancelled() and task.exception() is not None:
             exc = task.exception()
-            log.error("reroute_failed", error=repr(exc))
+            log.error("reroute_failed", error=repr(exc), exc_info=exc)
             self.events.emit("reroute_failed", epoch=self.epoch, error=f"{type(exc).__name__}: {exc}")
 
     def _cancel_flow(self) -> None:
@@ -538,10 +593,13 @@ class DecisionTask:
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
         if previous is not None and ids <= previous.obstacles and side in (None, previous.side):
             side = previous.side  # tightening the same turn round the same obstacle: keep its side
+        side = side or open_side(sweep)
         if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
             toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
             circle = self._barrier_end(obstacle, pos, toward)
-        rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m)
+        face_m = obstacle.surface_distance(*pos) - self.cfg.avoidance.safety_radius_m
+        rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
+                          face_m=face_m)
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         self.manoeuvre = Manoeuvre("turn", epoch, set(ids), self.reading_clock(), side=rr.side,
@@ -701,6 +759,7 @@ class DecisionTask:
         flying = self.arbiter.flying(s)
         self.sightings.map_returns(self.reader.sweep, s, now, flying=flying)
         self._check_track(s, now, flying)
+        self._check_route(s, flying)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=flying, standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
         await self.mission.restore_changed()

@@ -51,3 +51,19 @@ def test_tp_behind_the_obstacle_is_passed_over():
     pos, circle = (100.0, 71.0), (122.0, 87.0, 25.0)
     r = plan_reroute(pos, 54.5, circle, remaining, None, 60.0)
     assert (2, "left") == (r.next_tp, r.side)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_the_first_temporary_tp_stays_short_of_the_face_seen(side):
+    """One return says nothing of how far a face runs to the side: the turn toward the first temporary TP
+    must not cross where that face would stand (a wall across the leg, seen 38 m ahead), so the point lies
+    no further ahead than the face less the margin; unbounded, it lies abreast of the circle's near half."""
+    pos, circle = np.array([0.0, 0.0]), (0.0, 48.0, 25.0)  # the first hit's circle: the face 38 m ahead
+    free = temporary_tps(pos, 0.0, circle, side, 60.0)
+    bound = temporary_tps(pos, 0.0, circle, side, 60.0, face_m=38.0 - 15.0)
+    assert 35.5 == pytest.approx(free[0][1])
+    assert 23.0 == pytest.approx(bound[0][1])
+    assert bound[0][0] == pytest.approx(free[0][0]) and abs(bound[0][0]) == pytest.approx(85.0)
+    assert {side} == {side_of(pos, 0.0, t) for t in bound}
+    # Close in (face nearer than the margin) the point is abreast of the aircraft, never behind it.
+    assert 0.0 == pytest.approx(temporary_tps(pos, 0.0, circle, side, 60.0, face_m=-4.0)[0][1])

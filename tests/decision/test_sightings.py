@@ -77,3 +77,13 @@ def test_a_mapped_obstacle_on_the_track_ahead_is_found_within_reach() -> None:
     assert rig.sightings.on_track(NORTH, north_west, 100.0, {o.id}) is None  # answered already
     assert rig.sightings.on_track(NORTH, north_west, 20.0, set()) is None  # beyond the block distance
     assert 1 == rig.epoch and ["obstacle"] == rig.held
+
+
+def test_the_open_side_is_the_one_whose_beam_meets_nothing_or_meets_it_further_off() -> None:
+    """A face the head saw that a side beam also meets runs on toward that side: the detour takes the other."""
+    from pathguard.decision.task import open_side
+
+    assert "left" == open_side(sweep(head=35.0, right=38.0))
+    assert "right" == open_side(sweep(head=35.0, left=30.0, right=39.0))
+    assert open_side(sweep(head=35.0)) is None  # no evidence either way: Table 1 / NN decides
+    assert open_side(sweep(head=35.0, left=36.0, right=38.0)) is None  # a face square across: both alike

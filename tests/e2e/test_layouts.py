@@ -15,3 +15,18 @@ async def test_a_climb_that_cuts_off_a_reroute_upload_still_ends_at_home(tmp_pat
     assert summary["home_reached"] and summary["tps_planned"] == len(summary["tps_visited"]), summary
     assert not h.of_kind("error"), h.of_kind("error")[:3]
     assert h.of_kind("decision") and h.of_kind("reroute")
+
+
+async def test_a_tower_mapped_beside_one_leg_moves_the_next_leg_before_the_nose_meets_it(tmp_path):
+    """A tower 26 m beside leg Home -> TP1 stands on leg TP1 -> TP2: the right beam maps it on the way out,
+    and the route in force is moved round it (``route_blocked``, a new route from where the aircraft is)
+    while it is still further off than the head's block distance, so the head never has to block on it
+    and the aircraft passes it by the safety radius, not by what a last-moment turn leaves."""
+    async with SimHarness("layouts/seen_beside", speedup=25, out_dir=tmp_path) as h:
+        assert await h.finished(timeout=120)
+        summary = h.summary()
+    assert summary["completed"] and summary["home_reached"] and 0 == summary["collisions"], summary
+    (blocked,) = h.of_kind("route_blocked")
+    assert h.of_kind("resume_route")[0]["reason"] == "mapped obstacle on the route"
+    assert not [e for e in h.of_kind("obstacle") if e["id"] in blocked["obstacles"]]  # never the head's to find
+    assert summary["min_clearance_m"] > 15.0, summary  # the safety radius: a route planned, not a last-moment turn
