@@ -7,6 +7,7 @@ that into "TP 7 visited" for whichever mission is on the vehicle.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -74,3 +75,16 @@ def route_blocked(route_xy: np.ndarray, circles: list[tuple[float, float, float]
         return False
     c = np.array(circles, dtype=float).reshape(-1, 3)
     return not segments_clear(route_xy[:-1], route_xy[1:], c[:, :2], np.maximum(0.0, c[:, 2] - margin_m)).all()
+
+
+def clip_route(route_xy: np.ndarray, length_m: float) -> np.ndarray:
+    """The polyline's first ``length_m``."""
+    out, left = [route_xy[0]], length_m
+    for a, b in itertools.pairwise(route_xy):
+        d = float(np.hypot(*(b - a)))
+        if d >= left:
+            out.append(a + (b - a) * (left / max(d, 1e-9)))
+            break
+        out.append(b)
+        left -= d
+    return np.array(out)

@@ -3,8 +3,8 @@
 Temporary TPs pass the (inflated) obstacle on the chosen side: one abreast of its near edge,
 one past its far edge, both ``offset_m`` outside it. The first is never beyond the face the
 beam met, less the safety radius: one return says nothing of how far a face runs to the side
-(a wall), so the turn toward it must not cross where that face would stand. Then the route goes to the nearest
-remaining TP whose leg does not cross the obstacle, and on by nearest neighbour, ending at Home
+(a wall), so the turn toward it must not cross where that face would stand. Then the route goes
+to the nearest remaining TP whose leg does not cross the obstacle, and on by nearest neighbour, ending at Home
 (Figure 6: TP 11 instead of TP 1, which lies behind the obstacle). When Table 1 leaves the side
 open (both sides clear), the side is the one toward that TP.
 """

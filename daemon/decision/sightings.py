@@ -1,6 +1,7 @@
 """What the beams see, into the obstacle map: the obstacles a blocked sweep localizes, the returns
 the horizontal beams hold (mapped whether blocked or not), and the obstacle on the track ahead that
-the head beam has not blocked on (a crosswind's crab, a side beam's sighting).
+the head beam has not blocked on (a crosswind's crab, a side beam's sighting), and the side the
+side beams leave open.
 
 The first sighting that may steer names an obstacle (one ``obstacle`` event) and opens an epoch.
 Its event is held (``hold``) until the reflex is on the wire: writing an event costs ~0.2 ms.
@@ -23,6 +24,21 @@ HORIZONTAL_SECTORS = ("head", "left", "right")
 MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
 COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
 TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
+OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
+
+
+def open_side(sweep: Any) -> str | None:
+    """The side whose beam meets nothing (or meets it further off, by OPEN_SIDE_M or more): what the
+    head saw runs on toward the other side. None: no evidence either way."""
+    def reach(name: str) -> float:
+        s = sweep[name]
+        seen = s.valid and not s.ground and s.range_m is not None and math.isfinite(s.range_m)
+        return s.range_m if seen else math.inf
+
+    left, right = reach("left"), reach("right")
+    if left == right or abs(left - right) < OPEN_SIDE_M:  # inf == inf: neither beam meets anything
+        return None
+    return "left" if left > right else "right"
 
 
 class Sightings:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from pathguard.configuration import Config
-from pathguard.decision.active_route import Leg, RoutePlan, legs_from_route, route_blocked
+from pathguard.decision.active_route import Leg, RoutePlan, clip_route, legs_from_route, route_blocked
 from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.mode_arbiter import ModeArbiter
@@ -45,7 +45,7 @@ from pathguard.decision.resume import (
     visited_before,
 )
 from pathguard.decision.route_legs import RouteLegs
-from pathguard.decision.sightings import Sightings
+from pathguard.decision.sightings import Sightings, open_side
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
@@ -65,7 +65,6 @@ CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
 ROUTE_AHEAD_M = 150.0  # how far along the route in force the map is checked each tick
-OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
 
 
 @dataclass
@@ -90,32 +89,6 @@ class Latencies:
     def summary(self) -> dict[str, Any]:
         return {"reading_to_command": percentiles_ms(self.reflex), "reading_to_nn_accepted": percentiles_ms(self.nn),
                 "reading_to_sga_active": percentiles_ms(self.sga)}
-
-
-def _clip(route_xy: np.ndarray, length_m: float) -> np.ndarray:
-    """The polyline's first ``length_m``."""
-    out, left = [route_xy[0]], length_m
-    for a, b in itertools.pairwise(route_xy):
-        d = float(np.hypot(*(b - a)))
-        if d >= left:
-            out.append(a + (b - a) * (left / max(d, 1e-9)))
-            break
-        out.append(b)
-        left -= d
-    return np.array(out)
-
-
-def open_side(sweep: Any) -> str | None:
-    """With both side sectors clear, the side whose beam meets nothing (or meets it further off,
-    by more than OPEN_SIDE_M): what the head saw runs on toward the other side. None: no evidence."""
-    ranges = {}
-    for name in ("left", "right"):
-        sector = sweep[name]
-        r = sector.range_m if sector.valid and not sector.ground and sector.range_m is not None else math.inf
-        ranges[name] = r if math.isfinite(r) else math.inf
-    if ranges["left"] == ranges["right"] or abs(ranges["left"] - ranges["right"]) < OPEN_SIDE_M:
-        return None
-    return "left" if ranges["left"] > ranges["right"] else "right"
 
 
 def _reversed_is_file_order(order: list[int]) -> bool:
@@ -472,7 +445,11 @@ class DecisionTask:
             "head_range_m": round(sweep["head"].range_m or -1, 2), "aileron_deg": row.surfaces.aileron_deg,
             "elevator_deg": row.surfaces.elevator_deg, "rudder_deg": row.surfaces.rudder_deg,
             "throttle_pct": row.surfaces.throttle_pct, **why}))
-        self._flow = asyncio.create_task(self._reroute_flow(self.epoch, row, ids, sweep, s), name="reroute")
+        self._launch(self._reroute_flow(self.epoch, row, ids, sweep, s))
+
+    def _launch(self, flow: Any) -> None:
+        """``flow`` becomes the reroute flow in force (the older one is cancelled by the caller)."""
+        self._flow = asyncio.create_task(flow, name="reroute")
         self._flow.add_done_callback(self._flow_done)
 
     def _barrier_end(self, obstacle: Any, pos: np.ndarray, side: str) -> tuple[float, float, float]:
@@ -522,7 +499,7 @@ class DecisionTask:
         if not flying or self.plan is None or s.custom_mode != PlaneMode.AUTO or not math.isfinite(s.e_m) \
                 or (self._flow is not None and not self._flow.done()) or not self.remaining:
             return
-        route = _clip(np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)]), ROUTE_AHEAD_M)
+        route = clip_route(np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)]), ROUTE_AHEAD_M)
         safety, reach = self.cfg.avoidance.safety_radius_m, self.reader.threshold_m("head")
         # Closer in than the head's block distance, the head beam and Table 1 answer (a route planned
         # from here could not turn in time either).
@@ -536,8 +513,7 @@ class DecisionTask:
         self._cancel_flow()
         self.manoeuvre = None
         self.events.emit("route_blocked", epoch=self.epoch, obstacles=[o.id for o in hit])
-        self._flow = asyncio.create_task(self._resume_route("mapped obstacle on the route"), name="reroute")
-        self._flow.add_done_callback(self._flow_done)
+        self._launch(self._resume_route("mapped obstacle on the route"))
 
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves

@@ -81,7 +81,7 @@ def test_a_mapped_obstacle_on_the_track_ahead_is_found_within_reach() -> None:
 
 def test_the_open_side_is_the_one_whose_beam_meets_nothing_or_meets_it_further_off() -> None:
     """A face the head saw that a side beam also meets runs on toward that side: the detour takes the other."""
-    from pathguard.decision.task import open_side
+    from pathguard.decision.sightings import open_side
 
     assert "left" == open_side(sweep(head=35.0, right=38.0))
     assert "right" == open_side(sweep(head=35.0, left=30.0, right=39.0))
