@@ -200,6 +200,10 @@ class PlannerConfig:
         "a worker silent this long past its deadline is killed and restarted", min=0.01))
     seed: int | None = field(default=None, metadata=meta(
         "random seed for reproducible plans (omit for a fresh seed each run)"))
+    flown_search_s: float = field(default=10.0, metadata=meta(
+        "seconds the tour planned before takeoff is improved for the flight ArduPlane makes of it "
+        "(turns, loops, waypoints taken early), after the SGA's shortest polyline; 0: the polyline's tour",
+        min=0.0, max=600.0))
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,9 @@ optional ``[bench]`` extra is installed.
 
 The fixed-wing section flies each tour through ArduPlane's guidance (``planning.flown``: L1, bank
 limit, acceptance radius and finish line) at several airspeeds and reports the predicted flown
-length against the Euclidean one: what the tour costs an aircraft that cannot turn on the spot.
+length against the Euclidean one: what the tour costs an aircraft that cannot turn on the spot;
+then the same tour improved for that flight (``planning.flown_order``, ``FLOWN_BUDGET_S`` each) and
+flown again, with the TPs each flight passes outside the acceptance radius.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ import numpy as np
 from pathguard.commands import common
 from pathguard.planning import nearest_neighbour, plan_route
 from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning.flown_order import refine_flown
 from pathguard.planning.problem import distance_matrix
+from pathguard.planning.sga import deadline_stop
 
 HELP = "route optimizer: length and time of random, NN, SGA (paper, default), OR-Tools GLS and LKH"
 SIDE_M = 1000.0
@@ -33,6 +37,7 @@ NN_REPEATS = 50  # NN is timed as the median of this many calls (it runs in well
 ACCEPT_M = 15.0  # the acceptance radius the fixed-wing section flies (WP_RADIUS of the shipped scenarios)
 FIXED_WING = (("uniform", 100, 3), ("grid", 100, 2))  # layout, n, seeds
 FIXED_WING_QUICK = (("uniform", 25, 1),)
+FLOWN_BUDGET_S, FLOWN_BUDGET_QUICK_S = 10.0, 1.0  # the flown search's wall time per tour
 AIRSPEEDS_M_S = (10.0, 16.0, 22.0)  # at 45 deg bank and NAVL1_PERIOD 15 s: turns of ~16, ~28 and ~50 m
 
 
@@ -203,26 +208,39 @@ def _run_case(case: Case, seed: int, references: bool) -> tuple[list[dict], dict
     return rows, info
 
 
-def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, ...]) -> list[dict]:
-    """The SGA tour (Euclidean objective) of each instance flown at each airspeed: medians over seeds
-    of its Euclidean and predicted flown length, their ratio, the planning and the prediction time."""
+def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, ...],
+               budget_s: float = FLOWN_BUDGET_S) -> list[dict]:
+    """The SGA tour (Euclidean objective) of each instance flown at each airspeed, then improved for that
+    flight for ``budget_s`` and flown again: medians over seeds of the Euclidean and the predicted flown
+    lengths, the TPs passed outside the acceptance radius, the planning, search and prediction times."""
     out = []
     for layout, n, seeds in cases:
         # The tour does not depend on the aircraft: planned once per instance, flown at every airspeed.
-        routes = [plan_route(instance(layout, n, seed), algorithm="sga", params="default", seed=seed)
-                  for seed in range(seeds)]
+        points = [instance(layout, n, seed) for seed in range(seeds)]
+        routes = [plan_route(xy, algorithm="sga", params="default", seed=seed) for seed, xy in enumerate(points)]
         for v in airspeeds:
             model = FlyingModel(airspeed_m_s=v, bank_limit_deg=45.0, navl1_period_s=15.0)
             rows = []
-            for route in routes:
+            for xy, route in zip(points, routes, strict=True):
                 t0 = time.perf_counter()
                 flown = predict_flown(route.waypoints_xy, ACCEPT_M, model)
-                rows.append((route.length_m, flown.length_m, route.ms, (time.perf_counter() - t0) * 1e3))
-            euclid, length, plan_ms, predict_ms = (statistics.median(col) for col in zip(*rows, strict=True))
+                predict_ms = (time.perf_counter() - t0) * 1e3
+                t0 = time.perf_counter()
+                better = refine_flown(xy, [*route.order, route.order[0]], model, ACCEPT_M,
+                                      should_stop=deadline_stop(budget_s, None))
+                search_ms = (time.perf_counter() - t0) * 1e3
+                after = predict_flown(xy[better.path], ACCEPT_M, model)
+                rows.append((route.length_m, flown.length_m, flown.passed, after.length_m, after.passed, route.ms,
+                             search_ms, predict_ms))
+            euclid, length, passed, searched, passed_after, plan_ms, search_ms, predict_ms = (
+                statistics.median(col) for col in zip(*rows, strict=True))
             out.append({"layout": layout, "n": n, "airspeed_m_s": v, "turn_radius_m": round(model.turn_radius_m(), 1),
                         "tour": "sga_default", "euclidean_m": round(euclid, 1), "flown_m": round(length, 1),
-                        "flown_over_euclidean": round(length / euclid, 3), "plan_ms": round(plan_ms, 1),
-                        "predict_ms": round(predict_ms, 1), "seeds": seeds})
+                        "flown_over_euclidean": round(length / euclid, 3), "passed": passed,
+                        "flown_search_m": round(searched, 1),
+                        "flown_search_gain_pct": round(100.0 * (1.0 - searched / length), 2),
+                        "flown_search_passed": passed_after, "plan_ms": round(plan_ms, 1),
+                        "flown_search_ms": round(search_ms, 1), "predict_ms": round(predict_ms, 1), "seeds": seeds})
     return out
 
 
@@ -327,7 +345,8 @@ def main(args: argparse.Namespace) -> int:
         "ga_vs_seed": ga,
         "targets": _targets(summary, ga, nn_median),
         "fixed_wing": fixed_wing(FIXED_WING_QUICK if args.quick else FIXED_WING,
-                                 AIRSPEEDS_M_S[-1:] if args.quick else AIRSPEEDS_M_S),
+                                 AIRSPEEDS_M_S[-1:] if args.quick else AIRSPEEDS_M_S,
+                                 FLOWN_BUDGET_QUICK_S if args.quick else FLOWN_BUDGET_S),
         "elapsed_s": round(time.perf_counter() - t0, 1),
     }
     if args.json:
@@ -347,5 +366,7 @@ def main(args: argparse.Namespace) -> int:
         common.say(f"  {r['layout']:<8}{r['n']:>5}  {r['airspeed_m_s']:>4.0f} m/s "
                    f"(turns of {r['turn_radius_m']:>4.0f} m)  Euclidean {r['euclidean_m']:>8.0f} m"
                    f"  flown {r['flown_m']:>8.0f} m"
-                   f"  x{r['flown_over_euclidean']:.2f}")
+                   f"  x{r['flown_over_euclidean']:.2f}  ({r['passed']:g} passed)"
+                   f"  improved for the flight {r['flown_search_m']:>8.0f} m ({r['flown_search_gain_pct']:+.1f} %,"
+                   f" {r['flown_search_passed']:g} passed)")
     return 0

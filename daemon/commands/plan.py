@@ -4,8 +4,11 @@ The tour runs over Home (point 0) and the TPs (points 1..n, in file order) and b
 ``--json`` prints ``algorithms``: name -> ``length_m`` (the tour's polyline, the paper's Eq. 1; also as
 ``euclidean_length_m``), ``predicted_flown_m`` and ``predicted_time_s`` (the tour flown by the
 ``[aircraft]`` through ArduPlane's guidance, Home to Home: ``pathguard.planning.flown``), ``ms``,
-``order`` (points, Home first) and ``tp_order`` (0-based TP indices in visiting order); and
-``aircraft``, what the prediction flew. The mission files written follow the SGA's order (with
+``order`` (points, Home first), ``tp_order`` (0-based TP indices in visiting order) and
+``predicted_passed`` (TPs the flight takes only by crossing the line square to the leg, never inside
+the acceptance radius: ArduPlane's "Passed waypoint", not "Reached"); the SGA's tour is improved for
+its flight for ``[planner] flown_search_s`` (``flown_moves``; ``polyline_tour``: the SGA's tour before,
+as flown); and ``aircraft``, what the prediction flew. The mission files written follow the SGA's order (with
 ``all``) or the one algorithm's.
 """
 
@@ -20,8 +23,8 @@ import time
 from pathguard.commands import common
 from pathguard.errors import InputError, found_expected
 from pathguard.missions.files import load_mission, write_plan, write_waypoints
-from pathguard.planning import PlannedRoute, plan_route, sga_params_from_config
-from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning import FlownSearch, PlannedRoute, plan_route, sga_params_from_config, tour_length
+from pathguard.planning.flown import FlownPrediction, FlyingModel, predict_flown
 
 HELP = "plan a mission file's tour and write the route picture and mission files"
 ORDER_ALL = ("random", "nn", "sga")  # the paper's Figure 5, left to right
@@ -61,6 +64,11 @@ def _plan_with_progress(name: str, run) -> PlannedRoute:
     return box["route"]  # type: ignore[return-value]
 
 
+def _flight(p: FlownPrediction) -> dict[str, float | int]:
+    return {"predicted_flown_m": round(p.length_m, 1), "predicted_time_s": round(p.time_s, 1),
+            "predicted_passed": p.passed}
+
+
 def main(args: argparse.Namespace) -> int:
     cfg = common.config_from(args)
     if args.deadline_ms is not None and not args.deadline_ms > 0:
@@ -73,14 +81,17 @@ def main(args: argparse.Namespace) -> int:
     deadline_s = None if args.deadline_ms is None else args.deadline_ms / 1e3
     points = mission.points_xy()  # Home at 0, then the TPs
 
+    flying = FlyingModel.of(cfg.aircraft, alt_amsl_m=mission.home.alt_m + cfg.mission.cruise_alt_m)
+    accept = cfg.mission.acceptance_radius_m
+    flown = FlownSearch(flying, accept, cfg.planner.flown_search_s) if cfg.planner.flown_search_s > 0 else None
     routes: dict[str, PlannedRoute] = {}
     for name in names:
         routes[name] = _plan_with_progress(name, lambda name=name: plan_route(
-            points, start=0, closed=True, algorithm=name, params=params, deadline_s=deadline_s, seed=seed))
-
-    flying = FlyingModel.of(cfg.aircraft, alt_amsl_m=mission.home.alt_m + cfg.mission.cruise_alt_m)
-    accept = cfg.mission.acceptance_radius_m
+            points, start=0, closed=True, algorithm=name, params=params, deadline_s=deadline_s, seed=seed,
+            flown=flown))
     predicted = {name: predict_flown(r.waypoints_xy, accept, flying) for name, r in routes.items()}
+    before = {name: predict_flown(points[[*r.polyline_order, 0]], accept, flying)
+              for name, r in routes.items() if r.polyline_order is not None}
 
     out = common.out_dir(args)
     chosen = routes["sga" if "sga" in routes else names[0]]
@@ -100,10 +111,12 @@ def main(args: argparse.Namespace) -> int:
             "aircraft": {**dataclasses.asdict(flying), "turn_radius_m": round(flying.turn_radius_m(), 1),
                          "acceptance_radius_m": accept},
             "algorithms": {name: {"length_m": round(r.length_m, 3), "euclidean_length_m": round(r.length_m, 3),
-                                  "predicted_flown_m": round(predicted[name].length_m, 1),
-                                  "predicted_time_s": round(predicted[name].time_s, 1),
-                                  "ms": round(r.ms, 3), "order": r.order,
-                                  "tp_order": [i - 1 for i in r.order[1:]]}
+                                  **_flight(predicted[name]), "ms": round(r.ms, 3), "order": r.order,
+                                  "tp_order": [i - 1 for i in r.order[1:]],
+                                  **({"flown_moves": r.flown_moves, "polyline_tour": {
+                                      "euclidean_length_m": round(tour_length(points, r.polyline_order), 3),
+                                      **_flight(before[name]), "order": r.polyline_order}}
+                                     if name in before else {})}
                            for name, r in routes.items()},
             "written": chosen.algorithm,
             "files": files,
@@ -115,6 +128,9 @@ def main(args: argparse.Namespace) -> int:
         for name, r in routes.items():
             p = predicted[name]
             common.say(f"  {name:<7} length {r.length_m:10.1f} m   predicted flight {p.length_m:8.0f} m "
-                       f"in {p.time_s:6.0f} s   time {r.ms:9.2f} ms")
+                       f"in {p.time_s:6.0f} s, {p.passed} TPs passed outside {accept:g} m   time {r.ms:9.2f} ms")
+            if name in before:
+                common.say(f"          (its polyline tour, before {r.flown_moves} moves for the flight: "
+                           f"{before[name].length_m:.0f} m, {before[name].passed} passed)")
         common.say(f"wrote {', '.join(files)} ({chosen.algorithm} order)")
     return 0

@@ -109,5 +109,12 @@ def main(args: argparse.Namespace) -> int:
                    f"{summary['collisions']}, min clearance {summary['min_clearance_m']} m")
         common.say(f"  flight {summary['flight_time_s']} s simulated, {summary['distance_m']} m; "
                    f"wall {summary['wall_time_s']} s")
+        if (p := summary.get("predicted")) is not None:
+            common.say(f"  first to last TP: predicted {p['first_to_last_tp_m']} m, "
+                       f"flown {p['flown_first_to_last_tp_m']} m ({p['difference_pct']:+} %)")
+        if "tps_outside_acceptance" in summary:
+            closest = summary["tp_closest_m"]
+            common.say(f"  TPs flown past outside the acceptance radius: {summary['tps_outside_acceptance']} "
+                       f"(closest approach p50 {closest['p50']} m, max {closest['max']} m)")
         common.say(f"  wrote {out}/route.png, timeline.png, events.jsonl, timeline.jsonl, flight.tlog, summary.json")
     return 0 if summary["completed"] else 1

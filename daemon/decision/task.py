@@ -20,8 +20,10 @@ import contextlib
 import itertools
 import math
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,7 +53,8 @@ from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
 from pathguard.link.state import PlaneMode, VehicleState, mode_name
 from pathguard.logs import get_logger
-from pathguard.planning import plan_route, sga_params_from_config
+from pathguard.planning import FlownSearch, plan_route, sga_params_from_config
+from pathguard.planning.flown import FlyingModel
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 from pathguard.report.events import EventLog
 from pathguard.report.stats import percentiles_ms
@@ -103,8 +106,9 @@ class DecisionTask:
 
     def __init__(self, cfg: Config, vehicle: Any, reader: Any, worker: PlannerWorker, events: EventLog,
                  tps_xy: np.ndarray, labels: list[str], *, reading_clock: Callable[[], float] = time.monotonic,
-                 speedup: float = 1.0, autostart: bool = True) -> None:
+                 speedup: float = 1.0, autostart: bool = True, flying: FlyingModel | None = None) -> None:
         self._cfg = cfg
+        self.flying = flying  # how the aircraft flies its mission: the tour planned before takeoff is priced by it
         self.vehicle = vehicle
         self.reader = reader
         self.worker = worker
@@ -180,30 +184,35 @@ class DecisionTask:
     async def start_mission(self) -> None:
         """Plan the tour from Home in the worker, upload and verify it, and (if asked) fly it."""
         points = np.vstack([np.zeros((1, 2)), self.tps_xy])
+        budget = self.cfg.planner.flown_search_s
+        flown = FlownSearch(self.flying, self.cfg.mission.acceptance_radius_m, budget) \
+            if self.flying is not None and budget > 0 else None
         job = PlanJob(epoch=self.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=None, closed=True,
                       obstacles=[], deadline_s=self.cfg.planner.deadline_s,
                       algorithm=self.cfg.planner.algorithm, seed=self.cfg.planner.seed,
-                      params=sga_params_from_config(self.cfg.planner))
+                      params=sga_params_from_config(self.cfg.planner), flown=flown)
+        moves = 0
         try:
             result = await self.worker.plan(job)
             if not result.ok:
                 raise WorkerUnavailable(result.error)
             order, waypoints, index = result.order, np.array(result.waypoints_xy), np.array(result.point_index)
-            length_m, source = result.length_m, self.cfg.planner.algorithm
+            length_m, source, moves = result.length_m, self.cfg.planner.algorithm, result.flown_moves
         except WorkerUnavailable as exc:
             # NN is instant: a broken worker must not keep the aircraft on the ground.
             log.warning("initial_plan_fallback", error=str(exc))
             route = plan_route(points, start=0, closed=True, algorithm="nn")
             order, waypoints, index = route.order, route.waypoints_xy, route.point_index
             length_m, source = route.length_m, "nn"
-        if _reversed_is_file_order(order):
-            # A closed tour and its reverse are equally long: fly the one that keeps the file's order.
+        if not moves and _reversed_is_file_order(order):
+            # A closed polyline tour and its reverse are equally long: fly the one that keeps the file's order
+            # (not one improved for its flight: flown the other way round, its turns are not the same).
             order, waypoints, index = [order[0], *order[:0:-1]], waypoints[::-1], index[::-1]
         tp_of_point = {i + 1: i for i in range(len(self.tps_xy))}
         legs = legs_from_route(waypoints[1:-1], index[1:-1], tp_of_point)
         plan = RoutePlan(self.epoch, "initial", tuple(self.mission.framed(legs, takeoff=self.cfg.mission.takeoff)))
         self.events.emit("plan", source="initial", algorithm=source, order=[self.labels[i - 1] for i in order[1:]],
-                         length_m=round(float(length_m), 1))
+                         length_m=round(float(length_m), 1), flown_moves=moves)
         if not await self.mission.activate(plan, takeoff=self.cfg.mission.takeoff):
             # Nothing verified is in force: no "ready", no AUTO; the service fails and is restarted.
             last = self.events.of_kind("upload")[-1:] or [{}]
@@ -534,7 +543,9 @@ class DecisionTask:
         if not task.cancelled() and task.exception() is not None:
             exc = task.exception()
             log.error("reroute_failed", error=repr(exc), exc_info=exc)
-            self.events.emit("reroute_failed", epoch=self.epoch, error=f"{type(exc).__name__}: {exc}")
+            last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+            where = f"{Path(last[0].filename).name}:{last[0].lineno} {last[0].name}" if last else ""
+            self.events.emit("reroute_failed", epoch=self.epoch, error=f"{type(exc).__name__}: {exc}", where=where)
 
     def _cancel_flow(self) -> None:
         if self._flow is not None and not self._flow.done():

@@ -2,11 +2,12 @@
 
 Public API (``from pathguard.planning import ...``): ``plan_tour``, ``plan_route``,
 ``PlannedRoute``, ``nearest_neighbour``, ``tour_length``, ``Obstacle``, ``SgaParams``,
-``PRESETS``, ``sga_params_from_config``. See README.md beside this file.
+``PRESETS``, ``sga_params_from_config``, ``FlownSearch``. See README.md beside this file.
 """
 
 from __future__ import annotations
 
+from pathguard.planning.flown_order import FlownSearch
 from pathguard.planning.obstacles import Obstacle
 from pathguard.planning.route import ALGORITHMS, PlannedRoute, nearest_neighbour, plan_route, plan_tour, tour_length
 from pathguard.planning.sga import DEFAULT, PAPER, PRESETS, SgaParams, sga_params_from_config
@@ -16,6 +17,7 @@ __all__ = [
     "DEFAULT",
     "PAPER",
     "PRESETS",
+    "FlownSearch",
     "Obstacle",
     "PlannedRoute",
     "SgaParams",

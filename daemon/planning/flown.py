@@ -54,13 +54,24 @@ class FlownPrediction:
     time_s: float
     track_xy: np.ndarray  # (k, 2) ENU metres, one row a second
     taken_m: np.ndarray  # (n,) metres flown when each waypoint was taken (0 for the first; NaN if never)
+    # (n,) taken inside its acceptance radius (ArduPlane's "Reached waypoint"), not by crossing the line
+    # square to the leg through it ("Passed waypoint"); the first counts as reached
+    reached: np.ndarray | None = None
+    taken_pose: np.ndarray | None = None  # (n, 3) e, n and heading (CCW from east) as each was taken
+
+    @property
+    def passed(self) -> int:
+        """Waypoints taken only by crossing their finish line, never within the acceptance radius."""
+        return 0 if self.reached is None else int(np.count_nonzero(~self.reached & np.isfinite(self.taken_m)))
 
 
 def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model: FlyingModel, *,
                   start_heading_rad: float | None = None, wind_en: tuple[float, float] = (0.0, 0.0),
-                  dt_s: float = DT_S) -> FlownPrediction:
+                  dt_s: float = DT_S, start_xy: tuple[float, float] | None = None) -> FlownPrediction:
     """Fly ``waypoints_xy`` from the first (heading ``start_heading_rad``, CCW from east; default: along
-    the first leg) to the last; ``accept_m`` per waypoint or one for all."""
+    the first leg) to the last; ``accept_m`` per waypoint or one for all. ``start_xy``: the aircraft
+    starts there instead of on the first waypoint (which it has just taken: the first leg is tracked
+    from it), as when a stretch of a longer flight is flown again from the pose it was taken at."""
     wp = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     if len(wp) < 2:
         return FlownPrediction(0.0, 0.0, wp.copy(), np.zeros(len(wp)))
@@ -70,7 +81,8 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     v = model.airspeed_m_s
     vt = v * model.tas_ratio
     heading = (math.pi / 2 - ccw) % (2 * math.pi)  # the model's heading is clockwise from north
-    st = fm.AircraftState(e_m=float(wp[0, 0]), n_m=float(wp[0, 1]), u_m=ALTITUDE_M, heading_rad=heading,
+    x0 = (float(wp[0, 0]), float(wp[0, 1])) if start_xy is None else (float(start_xy[0]), float(start_xy[1]))
+    st = fm.AircraftState(e_m=x0[0], n_m=x0[1], u_m=ALTITUDE_M, heading_rad=heading,
                           airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
                           vn_m_s=vt * math.cos(heading) + wind_en[1])
     limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
@@ -80,6 +92,10 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     length = 0.0
     taken = np.full(len(wp), np.nan)
     taken[0] = 0.0
+    reached = np.zeros(len(wp), dtype=bool)
+    reached[0] = True
+    poses = np.full((len(wp), 3), np.nan)
+    poses[0] = (*x0, ccw)
     track = [(st.e_m, st.n_m)]
     steps = 0
     every = max(1, round(1.0 / dt_s))
@@ -95,14 +111,33 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         if steps % every == 0:
             track.append((st.e_m, st.n_m))
         here = (st.e_m, st.n_m)
-        if math.hypot(goal[0] - here[0], goal[1] - here[1]) <= accept[target] or \
-                fm.passed_finish_line(here, prev, goal):
+        inside = math.hypot(goal[0] - here[0], goal[1] - here[1]) <= accept[target]
+        if inside or fm.passed_finish_line(here, prev, goal):
             taken[target] = length
+            reached[target] = inside
+            poses[target] = (*here, math.pi / 2 - st.heading_rad)
             prev, target = goal, target + 1
     track.append((st.e_m, st.n_m))
-    return FlownPrediction(length, steps * dt_s, np.array(track), taken)
+    return FlownPrediction(length, steps * dt_s, np.array(track), taken, reached, poses)
 
 
 def predicted_m(prediction: FlownPrediction, first: int, last: int) -> float:
     """Metres flown from taking waypoint ``first`` to taking ``last``."""
     return float(prediction.taken_m[last] - prediction.taken_m[first])
+
+
+def closest_approach_m(track_xy: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
+    """(n,) the closest each point comes to the polyline ``track_xy`` (a flight's track), in metres."""
+    tr = np.asarray(track_xy, dtype=float).reshape(-1, 2)
+    pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    if len(tr) == 0:
+        return np.full(len(pts), np.inf)
+    if len(tr) == 1:
+        return np.hypot(*(pts - tr[0]).T)
+    a, ab = tr[:-1], np.diff(tr, axis=0)
+    ab2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    out = np.empty(len(pts))
+    for i, p in enumerate(pts):  # one point at a time: a long track times many points would not fit
+        t = np.clip(((p - a) * ab).sum(axis=1) / ab2, 0.0, 1.0)
+        out[i] = float(np.hypot(*(a + ab * t[:, None] - p).T).min())
+    return out

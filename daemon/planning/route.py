@@ -14,6 +14,7 @@ import numpy as np
 
 from pathguard.logs import get_logger
 from pathguard.planning.construct import nn_order, random_order
+from pathguard.planning.flown_order import FlownSearch, refine_flown
 from pathguard.planning.obstacles import DetourGraph, Obstacle, as_obstacles
 from pathguard.planning.problem import check_index, distance_matrix, make_problem, validate_points
 from pathguard.planning.sga import PRESETS, SgaParams, deadline_stop, run_sga
@@ -37,6 +38,9 @@ class PlannedRoute:
     seed_length_m: float | None = None  # SGA only: its nearest-neighbour seed after local search
     initial_length_m: float | None = None  # SGA only: the best tour of its initial population
     generations: int = 0
+    # ``flown`` given: the SGA's tour before the flown search, and the moves that search kept
+    polyline_order: list[int] | None = None
+    flown_moves: int = 0
 
 
 def _stop_callable(cancel: Cancel | None) -> Callable[[], bool] | None:
@@ -79,7 +83,8 @@ def _prepare(points: object, start: int, end: int | None, closed: bool, obstacle
 def plan_route(points: object, *, start: int = 0, end: int | None = None, closed: bool = True,
                algorithm: Algorithm = "sga", params: SgaParams | str | None = None,
                deadline_s: float | None = None, seed: int | None = None,
-               obstacles: Iterable[ObstacleLike] = (), cancel: Cancel | None = None) -> PlannedRoute:
+               obstacles: Iterable[ObstacleLike] = (), cancel: Cancel | None = None,
+               flown: FlownSearch | None = None) -> PlannedRoute:
     """Plan a route over ``points`` ((n, 2) ENU metres) and return it with detour waypoints.
 
     ``closed=True``: a tour from ``start`` over every point and back (Eq. 1 of the paper).
@@ -90,6 +95,9 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     ``cancel`` (callable, threading.Event or multiprocessing.Event) is polled at least every
     generation and returns the best route so far. The same ``seed`` gives the same route when
     the deadline does not cut the search short.
+    ``flown`` (SGA, no obstacles, a closed tour or a path with its end): the SGA's tour is then
+    improved for ``flown.budget_s`` more for the flight ``flown.model`` makes of it
+    (``planning.flown_order``); ``length_m`` stays the polyline's.
     """
     t0 = time.perf_counter()
     if algorithm not in ALGORITHMS:
@@ -113,6 +121,11 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
         seed_length = _open_cost(problem, result.seed_cost)
         initial_length = _open_cost(problem, result.initial_cost)
         generations = result.generations
+    polyline_order, moves = None, 0
+    if flown is not None and algorithm == "sga" and graph is None and flown.budget_s > 0 \
+            and (closed or end is not None):
+        polyline_order = order
+        order, moves = _fly_search(xy, order, closed, flown, stop_cancel)
     waypoints, index = _waypoints(xy, order, closed, graph)
     length = _length(cost, order, closed)
     ms = (time.perf_counter() - t0) * 1e3
@@ -120,7 +133,16 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     get_logger("planning").debug("route_planned", algorithm=algorithm, n=len(xy), closed=closed,
                                  length_m=round(length, 2), ms=round(ms, 3),
                                  obstacles=0 if graph is None else len(graph.obstacles))
-    return PlannedRoute(order, waypoints, index, length, ms, algorithm, seed_length, initial_length, generations)
+    return PlannedRoute(order, waypoints, index, length, ms, algorithm, seed_length, initial_length, generations,
+                        polyline_order, moves)
+
+
+def _fly_search(xy: np.ndarray, order: list[int], closed: bool, flown: FlownSearch,
+                cancel: Callable[[], bool] | None) -> tuple[list[int], int]:
+    stop = deadline_stop(flown.budget_s, cancel)
+    path = [*order, order[0]] if closed else list(order)
+    got = refine_flown(xy, path, flown.model, flown.accept_m, passed_cost_m=flown.passed_cost_m, should_stop=stop)
+    return (got.path[:-1] if closed else got.path), got.moves
 
 
 def _open_cost(problem, tour_cost: float) -> float:

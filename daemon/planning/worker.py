@@ -42,6 +42,7 @@ class PlanJob:
     algorithm: str = "sga"
     seed: int | None = None
     params: Any = None  # an SgaParams or a preset name; None: the default preset
+    flown: Any = None  # a FlownSearch: the tour improved for its flight, that much longer (before takeoff)
     hang_s: float = 0.0  # fault injection: the worker sleeps this long before planning
     slow_s: float = 0.0  # fault injection: the answer comes no sooner than this after the job began, unless superseded
 
@@ -56,6 +57,7 @@ class PlanResult:
     length_m: float = 0.0
     ms: float = 0.0
     error: str = ""
+    flown_moves: int = 0  # moves the flown search kept (``PlanJob.flown``)
 
 
 def lower_priority(steps: int) -> str | None:
@@ -90,11 +92,11 @@ def _worker_main(conn, newest_epoch) -> None:
             route = plan_route(
                 job.points, start=job.start, end=job.end, closed=job.closed, algorithm=job.algorithm,
                 deadline_s=job.deadline_s, seed=job.seed, obstacles=job.obstacles,
-                cancel=lambda epoch=job.epoch: newest_epoch.value != epoch, params=job.params)
+                cancel=lambda epoch=job.epoch: newest_epoch.value != epoch, params=job.params, flown=job.flown)
             result = PlanResult(job.epoch, True, list(map(int, route.order)),
                                 [tuple(map(float, p)) for p in route.waypoints_xy], list(map(int, route.point_index)),
                                 float(route.length_m),
-                                (time.perf_counter() - t0) * 1000.0)
+                                (time.perf_counter() - t0) * 1000.0, flown_moves=route.flown_moves)
         except Exception as exc:  # the worker reports, the daemon decides
             result = PlanResult(job.epoch, False, error=f"{type(exc).__name__}: {exc}",
                                 ms=(time.perf_counter() - t0) * 1000.0)
@@ -173,7 +175,8 @@ class PlannerWorker:
             try:
                 self._conn.send(job)
                 while True:
-                    result = await self._recv(job.deadline_s + job.slow_s + self.margin_s)
+                    flown_s = job.flown.budget_s if job.flown is not None else 0.0
+                    result = await self._recv(job.deadline_s + flown_s + job.slow_s + self.margin_s)
                     if isinstance(result, PlanResult) and result.epoch == job.epoch:
                         return result
             except (TimeoutError, EOFError, OSError, BrokenPipeError) as exc:

@@ -30,6 +30,7 @@ from pathguard.decision.task import DecisionTask
 from pathguard.link import Vehicle
 from pathguard.link.state import PlaneMode
 from pathguard.logs import get_logger
+from pathguard.planning.flown import FlyingModel
 from pathguard.planning.worker import PlannerWorker
 from pathguard.report.events import EventLog
 from pathguard.sensing.blocking import Attitude
@@ -189,9 +190,11 @@ class Daemon:
         tps_xy = self.targets.local_xy(frame)
         self.reader = SweepReader(self.cfg.lidar, attitude=self._attitude, airspeed=self._airspeed,
                                   avoid_distance=self._avoid_distance, clock=self.reading_clock)
+        flying = FlyingModel.of(vehicle.aircraft, self.speed.plan.target_m_s if self.speed else None,
+                                frame.alt_m + self.cfg.mission.cruise_alt_m)
         self.decision = DecisionTask(self.cfg, vehicle, self.reader, worker, self.events, tps_xy,
                                      list(self.targets.labels), reading_clock=self.reading_clock,
-                                     speedup=self.speedup, autostart=self.autostart)
+                                     speedup=self.speedup, autostart=self.autostart, flying=flying)
         narrator = Narrator(self.events, vehicle)
         async with asyncio.TaskGroup() as tg:
             narrating = tg.create_task(narrator.run(), name="narrator")

@@ -443,6 +443,7 @@ class SimFlight:
             "collisions": self.collisions,
             "flight_time_s": round(flight_time, 1),
             "distance_m": round(distance, 1),
+            **self._tp_approach(track),
             **({"predicted": predicted} if (predicted := self._predicted(base)) else {}),
             "faults": self.faults,
             "speedup": self.speedup,
@@ -450,6 +451,19 @@ class SimFlight:
             "autopilot": self.autopilot_url or "built-in",
             **({"autopilot_setup": self.autopilot_setup} if self.autopilot_url else {}),
         }
+
+    def _tp_approach(self, track: np.ndarray) -> dict[str, Any]:
+        """How close the true track came to each TP: ArduPlane takes a TP it flies past outside its
+        acceptance radius too ("Passed waypoint"), so a TP taken is not always a TP overflown."""
+        d = self.daemon.decision
+        if d is None or len(track) < 2 or not len(d.tps_xy):
+            return {}
+        from pathguard.planning.flown import closest_approach_m
+
+        closest = closest_approach_m(track[:, :2], d.tps_xy)
+        accept = self.daemon.cfg.mission.acceptance_radius_m
+        return {"tp_closest_m": {"p50": round(float(np.median(closest)), 1), "max": round(float(closest.max()), 1)},
+                "tps_outside_acceptance": int(np.count_nonzero(closest > accept))}
 
     def _predicted(self, base: dict[str, Any]) -> dict[str, Any] | None:
         """The initial plan's flight as predicted (``planning.flown``) against the flight, from the first TP
@@ -478,6 +492,7 @@ class SimFlight:
         return {"airspeed_m_s": model.airspeed_m_s, "turn_radius_m": round(model.turn_radius_m(), 1),
                 "tour_m": round(prediction.length_m, 1), "first_to_last_tp_m": round(expected, 1),
                 "flown_first_to_last_tp_m": round(flown, 1),
+                "tps_passed": int(np.count_nonzero(~prediction.reached[tp_rows])),
                 "difference_pct": round(100.0 * (flown - expected) / expected, 1) if expected > 0 else None}
 
     def _write_world(self) -> None:

@@ -57,3 +57,6 @@ def test_bench_plan_quick(capsys):
     (row,) = report["fixed_wing"]
     assert (25, 22.0) == (row["n"], row["airspeed_m_s"]) and 45.0 < row["turn_radius_m"] < 60.0
     assert row["flown_m"] > row["euclidean_m"] and row["flown_over_euclidean"] > 1.0
+    # improved for its flight, the tour never flies longer than the polyline's tour did
+    assert row["flown_search_m"] <= row["flown_m"] and row["flown_search_gain_pct"] >= 0.0
+    assert 0 <= row["flown_search_passed"] <= row["n"] and 0 <= row["passed"] <= row["n"]

@@ -104,6 +104,12 @@ def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys)
             true_speed = out["aircraft"]["airspeed_m_s"] * out["aircraft"]["tas_ratio"]
             assert r["predicted_time_s"] == pytest.approx(r["predicted_flown_m"] / true_speed,
                                                           rel=0.02)
+            assert 0 <= r["predicted_passed"] <= out["tps"]
+        # the SGA's tour is improved for its flight: never flown longer than its polyline tour
+        sga = out["algorithms"]["sga"]
+        before = sga["polyline_tour"]
+        assert sga["flown_moves"] >= 0 and before["predicted_flown_m"] >= sga["predicted_flown_m"]
+        assert sorted(before["order"]) == sorted(sga["order"])
     paper, fast_sga = results["paper"]["algorithms"]["sga"], results["fast"]["algorithms"]["sga"]
     assert paper["order"] == fast_sga["order"]
     assert fast_sga["predicted_flown_m"] > paper["predicted_flown_m"]

@@ -155,3 +155,23 @@ async def test_a_half_written_answer_never_holds_the_event_loop():
     theirs.close()
     await worker.stop()
     ours.close()
+
+
+async def test_a_job_with_a_flown_search_is_given_its_budget_and_its_tour_flies_no_longer():
+    """Before takeoff the SGA's tour is improved for the aircraft's flight in the worker: the worker is not
+    taken for hung while that search runs past the SGA's deadline, and what it answers flies no longer."""
+    from pathguard.planning import FlownSearch, plan_route
+    from pathguard.planning.flown import FlyingModel, predict_flown
+
+    rng = np.random.default_rng(2)
+    pts = [(0.0, 0.0), *map(tuple, (rng.uniform(-250.0, 250.0, (24, 2)) + np.array([0.0, 300.0])).tolist())]
+    plane = FlyingModel(22.0, 65.0, 15.0, 0.75)
+    flown = FlownSearch(plane, 15.0, budget_s=30.0)
+    async with PlannerWorker(margin_s=0.3) as worker:  # 30 s of search, far past deadline + margin
+        result = await worker.plan(PlanJob(epoch=1, points=pts, start=0, end=None, closed=True, deadline_s=0.2,
+                                           seed=2, flown=flown))
+    assert result.ok and result.flown_moves > 0 and sorted(result.order) == list(range(len(pts)))
+    xy = np.array(pts)
+    polyline = plan_route(xy, algorithm="sga", seed=2)
+    assert predict_flown(np.array(result.waypoints_xy), 15.0, plane).length_m < \
+        predict_flown(polyline.waypoints_xy, 15.0, plane).length_m

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from pathguard.sim.scenario import load_scenario
@@ -17,7 +18,7 @@ from pathguard.testing import ArduPlaneSitl, SimHarness
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-SPEEDUP = 10.0  # SITL keeps its clock at 10x on 2 cores beside the daemon: checked in every flight below
+SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
@@ -60,3 +61,29 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
         assert f"TP{expect.divert_to}" == h.of_kind("reroute")[0]["next_tp"]
     if expect.order:
         assert [f"TP{i}" for i in expect.order] == summary["tps_visited"]
+
+
+async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path):
+    """survey100 with SITL's own plane (22 m/s, L1 turns of ~35 m): the tour planned before takeoff is moved
+    where ArduPlane's flight of the SGA's polyline tour would loop, and SITL flies it shorter than that
+    polyline tour is predicted to fly (SITL flies the polyline tour 1.7 % over its prediction), within 8 % of
+    what the planner predicted for it (measured: +5.3 %), every TP taken once."""
+    from pathguard.planning import plan_route
+    from pathguard.planning.flown import predict_flown, predicted_m
+
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path)
+    assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
+    assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
+    assert h.of_kind("plan")[0]["flown_moves"] > 0
+    predicted = summary["predicted"]
+    assert abs(predicted["difference_pct"]) <= 8.0
+    # The SGA's polyline tour (either way round), flown by the same prediction from its first TP to its last.
+    tps = h.daemon.decision.tps_xy
+    xy = np.vstack([np.zeros((1, 2)), tps])
+    order = plan_route(xy, algorithm="sga", seed=1).order
+    model = h.daemon.decision.flying  # what the planner priced the tour with
+    polyline = []
+    for way in (order[1:], order[:0:-1]):
+        route = np.vstack([np.zeros((1, 2)), xy[way], np.zeros((1, 2))])
+        polyline.append(predicted_m(predict_flown(route, 15.0, model), 1, len(way)))
+    assert predicted["flown_first_to_last_tp_m"] < min(polyline)

@@ -1,0 +1,170 @@
+"""The visiting order for what a wing flies: local search priced by the flight, not by the polyline.
+
+ArduPlane does not fly the polyline: it turns no tighter than its L1 guidance and bank limit allow
+and takes a waypoint inside its acceptance radius or once past the line square to the leg
+(``planning.flown``). A corner that is nothing on the polyline can cost a loop; a TP flown past
+at 30 m is "Passed", not "Reached". The cost here is the flight itself: the predicted flown
+length, plus ``passed_cost_m`` for every TP taken only by crossing its finish line.
+
+Or-opt (one point moved next to one of its nearest neighbours, either side) and 2-opt (a stretch
+reversed so that a point gains one of its neighbours) are priced by flying only the stretch
+that changed, from the pose the current flight took the point before it at, up to ``WINDOW``
+points past it: the flight is a Markov chain of legs, and a few legs on from a change it has
+settled back onto the same lines. A move that gains in its window is confirmed by flying the
+whole tour again (the window's end pose may differ a little) and kept only if the whole gains.
+
+The seed is the SGA's Euclidean tour (Eq. 1): already short, and changed only where turning
+costs more than the polyline saves.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, predict_flown
+
+WINDOW = 2  # legs flown past a change before its price is read
+WINDOW_DT_S = 0.2  # a window's flight step: coarser, as the whole flight confirms every move at the fine one
+NEAR = 8  # candidate neighbours of each point
+MAX_REVERSAL = 30  # longest stretch a 2-opt move reverses (a long one changes every turn in it)
+GAIN_M = 0.5  # less is noise of the time step
+# A point whose two legs the flight stretches less than this over the polyline is left where it is:
+# the SGA's polyline is already short, so what a move can win back is what the turns waste.
+WASTE_M = 10.0
+
+
+@dataclass(frozen=True)
+class FlownSearch:
+    """What ``plan_route`` needs to improve a tour for its flight: the aircraft, the TPs' acceptance
+    radius and the wall time to spend (after the SGA's own deadline)."""
+
+    model: FlyingModel
+    accept_m: float
+    budget_s: float
+    passed_cost_m: float = 0.0  # added per TP flown past beyond its acceptance radius
+
+
+@dataclass(frozen=True, eq=False)
+class FlownOrder:
+    path: list[int]  # point indices, the first and the last as given
+    prediction: FlownPrediction  # the path flown
+    cost_m: float  # flown length + passed_cost_m per TP passed
+    seed_cost_m: float  # the path as given, flown
+    moves: int  # moves kept
+    flights: int  # stretches flown to price moves
+
+
+class _Search:
+    def __init__(self, xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: float,
+                 passed_cost_m: float, dt_s: float) -> None:
+        self.xy = xy
+        self.model = model
+        self.accept = accept_m
+        self.passed_cost = passed_cost_m
+        self.dt = dt_s
+        self.path = list(path)
+        self.flight = self.fly(self.path)
+        self.cost = self.cost_of(self.flight)
+        self.flights = 0
+        self.moves = 0
+        self._windows: dict[tuple[int, int], float] = {}  # the current path's window costs
+
+    def fly(self, path: list[int]) -> FlownPrediction:
+        return predict_flown(self.xy[path], self.accept, self.model, dt_s=self.dt)
+
+    def cost_of(self, p: FlownPrediction) -> float:
+        if not np.isfinite(p.taken_m[-1]):
+            return math.inf
+        return p.length_m + self.passed_cost * p.passed
+
+    def window_gain(self, new: list[int], lo: int, hi: int) -> float:
+        """What the change of ``new[lo..hi]`` gains, flown from the point before it to WINDOW points past."""
+        s, e = max(0, lo - 1 - WINDOW), min(len(new) - 1, hi + 1 + WINDOW)
+        old = self._windows.get((s, e))
+        if old is None:
+            old = self._windows[(s, e)] = self.window_cost(self.path, s, e)
+        return old - self.window_cost(new, s, e)
+
+    def window_cost(self, path: list[int], s: int, e: int) -> float:
+        """``path[s..e]`` flown from the pose the current flight took ``path[s]`` at."""
+        pose = self.flight.taken_pose[s]
+        if not np.isfinite(pose).all():
+            return math.inf
+        got = predict_flown(self.xy[path[s:e + 1]], self.accept, self.model, dt_s=max(self.dt, WINDOW_DT_S),
+                            start_heading_rad=float(pose[2]), start_xy=(float(pose[0]), float(pose[1])))
+        self.flights += 1
+        if not np.isfinite(got.taken_m[-1]):
+            return math.inf
+        return float(got.taken_m[-1]) + self.passed_cost * int(np.count_nonzero(~got.reached[1:]))
+
+    def try_move(self, new: list[int], lo: int, hi: int) -> bool:
+        if hi - lo > MAX_REVERSAL or self.window_gain(new, lo, hi) <= GAIN_M:
+            return False
+        flight = self.fly(new)
+        cost = self.cost_of(flight)
+        if cost >= self.cost - GAIN_M:
+            return False
+        self.path, self.flight, self.cost = new, flight, cost
+        self._windows.clear()
+        self.moves += 1
+        return True
+
+    def wasted_first(self) -> list[int]:
+        """The inner points, those whose legs the flight stretches most over the polyline first."""
+        p, f = self.path, self.flight
+        flown = np.diff(f.taken_m)
+        straight = np.hypot(*np.diff(self.xy[p], axis=0).T)
+        waste = np.nan_to_num(flown - straight, nan=np.inf)  # (legs,)
+        around = waste[:-1] + waste[1:]  # the legs into and out of each inner point
+        return [p[k + 1] for k in np.argsort(-around, kind="stable") if around[k] > WASTE_M]
+
+    def candidates(self, v: int, w: int) -> list[tuple[list[int], int, int]]:
+        """Moves that put ``v`` next to ``w``: Or-opt after and before it, and the 2-opt reversal."""
+        p = self.path
+        i, j = p.index(v), p.index(w)
+        out = []
+        rest = p[:i] + p[i + 1:]
+        k = rest.index(w)
+        for new in ([*rest[:k + 1], v, *rest[k + 1:]], [*rest[:k], v, *rest[k:]]):
+            changed = [q for q in range(len(new)) if new[q] != p[q]]
+            if changed:
+                out.append((new, changed[0], changed[-1]))
+        if j > i + 1:
+            out.append((p[:i + 1] + p[i + 1:j + 1][::-1] + p[j + 1:], i + 1, j))
+        elif j < i - 1:
+            out.append((p[:j] + p[j:i][::-1] + p[i:], j, i - 1))
+        return out
+
+
+def near_lists(xy: np.ndarray, count: int = NEAR) -> list[list[int]]:
+    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    return np.argsort(d, axis=1)[:, :max(1, min(count, len(xy) - 1))].tolist()
+
+
+def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: float, *,
+                 passed_cost_m: float = 0.0, should_stop: Callable[[], bool] = lambda: False,
+                 dt_s: float = DT_S, max_rounds: int = 10) -> FlownOrder:
+    """Improve ``path`` (its first and last points stay) for the flight ``model`` makes of it."""
+    xy = np.asarray(xy, dtype=float)
+    search = _Search(xy, path, model, accept_m, passed_cost_m, dt_s)
+    seed_cost = search.cost
+    fixed = {0, len(path) - 1}
+    near = near_lists(xy)
+    for _ in range(max_rounds):
+        kept = search.moves
+        for v in search.wasted_first():
+            if should_stop():
+                break
+            for w in near[v]:
+                if search.path.index(w) in fixed:
+                    continue
+                if any(search.try_move(*c) for c in search.candidates(v, w)):
+                    break
+        if search.moves == kept or should_stop():
+            break
+    return FlownOrder(search.path, search.flight, search.cost, seed_cost, search.moves, search.flights)

@@ -1,0 +1,79 @@
+"""The tour improved for the flight ArduPlane makes of it (``planning.flown_order``), and the TPs a flight
+takes without coming inside their acceptance radius ("Passed waypoint", not "Reached")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pathguard.missions.files import load_mission
+from pathguard.planning import FlownSearch, plan_route
+from pathguard.planning.flown import FlyingModel, closest_approach_m, predict_flown
+from pathguard.planning.flown_order import refine_flown
+
+ACCEPT_M = 15.0
+SITL_PLANE = FlyingModel(22.0, 65.0, 15.0, 0.75)  # ArduPlane SITL's plane.parm: L1 turns of ~35 m
+SLOW = FlyingModel(8.0, 65.0, 15.0, 0.75)
+
+
+def test_a_point_inside_the_turn_is_passed_by_a_fast_aircraft_and_reached_by_a_slow_one():
+    """A 90-degree corner, then 60 m to the next point: at 8 m/s (turns of ~13 m) the aircraft is on the new
+    leg long before it; at 22 m/s it is still turning and crosses the point's finish line ~35 m off."""
+    wp = np.array([[0.0, 0.0], [300.0, 0.0], [300.0, 60.0], [0.0, 60.0]])
+    slow, fast = predict_flown(wp, ACCEPT_M, SLOW), predict_flown(wp, ACCEPT_M, SITL_PLANE)
+    assert slow.reached.all() and slow.passed == 0
+    assert fast.reached.tolist() == [True, True, False, True] and fast.passed == 1
+    # the track itself says so: it never came within the acceptance radius of that point
+    assert closest_approach_m(fast.track_xy, wp[2:3])[0] > 2 * ACCEPT_M
+    assert closest_approach_m(slow.track_xy, wp[2:3])[0] < ACCEPT_M
+    assert np.hypot(*(fast.taken_pose[2, :2] - wp[2])) > ACCEPT_M  # where it was when the point was taken
+
+
+def test_closest_approach_is_the_distance_to_the_track_polyline():
+    track = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]])
+    got = closest_approach_m(track, np.array([[50.0, 10.0], [130.0, 50.0], [-3.0, -4.0]]))
+    assert got.tolist() == pytest.approx([10.0, 30.0, 5.0])
+
+
+def _dense(n: int, seed: int) -> np.ndarray:
+    """Home and ``n`` points ~50-80 m apart: where a 22 m/s wing cannot follow the polyline."""
+    rng = np.random.default_rng(seed)
+    return np.vstack([[0.0, 0.0], rng.uniform(-250.0, 250.0, size=(n, 2)) + np.array([0.0, 300.0])])
+
+
+def test_the_tour_improved_for_its_flight_flies_shorter_and_keeps_every_point():
+    seed = 7
+    xy = _dense(24, seed)
+    route = plan_route(xy, algorithm="sga", seed=seed)
+    path = [*route.order, route.order[0]]
+    before = predict_flown(xy[path], ACCEPT_M, SITL_PLANE)
+    got = refine_flown(xy, path, SITL_PLANE, ACCEPT_M)
+    assert got.path[0] == got.path[-1] == 0 and sorted(got.path[:-1]) == list(range(len(xy)))
+    after = predict_flown(xy[got.path], ACCEPT_M, SITL_PLANE)
+    assert got.moves > 0 and got.cost_m < got.seed_cost_m
+    assert after.length_m < before.length_m  # flown at the predictor's own step, as `pathguard plan` reports it
+    assert after.length_m == pytest.approx(got.cost_m)
+
+
+def test_a_tour_the_aircraft_flies_as_drawn_is_left_as_it_is():
+    """figure6 at the paper's 10 m/s: every leg is flown within a few metres of the polyline, so no point
+    wastes enough to move, and the order (and with it the divert to TP11) stays the SGA's."""
+    xy = load_mission("config/missions/figure6.plan").points_xy()
+    model = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    route = plan_route(xy, algorithm="sga", seed=1, flown=FlownSearch(model, ACCEPT_M, 5.0))
+    assert route.flown_moves == 0 and route.order == route.polyline_order
+
+
+def test_plan_route_gives_the_flown_search_its_budget_and_passes_on_its_order():
+    xy = _dense(24, 2)
+    plain = plan_route(xy, algorithm="sga", seed=2)
+    flown = plan_route(xy, algorithm="sga", seed=2, flown=FlownSearch(SITL_PLANE, ACCEPT_M, 30.0))
+    assert flown.polyline_order == plain.order and flown.flown_moves > 0 and flown.order != plain.order
+    assert sorted(flown.order) == list(range(len(xy))) and flown.order[0] == 0
+    assert flown.length_m == pytest.approx(float(np.hypot(*np.diff(flown.waypoints_xy, axis=0).T).sum()))
+    # a cancel stops it with the SGA's tour, still valid
+    stopped = plan_route(xy, algorithm="sga", seed=2, flown=FlownSearch(SITL_PLANE, ACCEPT_M, 30.0),
+                         cancel=lambda: True)
+    assert sorted(stopped.order) == list(range(len(xy)))
+    # NN and obstacles are left to themselves
+    assert plan_route(xy, algorithm="nn", flown=FlownSearch(SITL_PLANE, ACCEPT_M, 30.0)).polyline_order is None
