@@ -204,6 +204,10 @@ class PlannerConfig:
         "seconds the tour planned before takeoff is improved for the flight ArduPlane makes of it "
         "(turns, loops, waypoints taken early), after the SGA's shortest polyline; 0: the polyline's tour",
         min=0.0, max=600.0))
+    passed_cost_m: float = field(default=0.0, metadata=meta(
+        "metres the flight search counts for each TP its flight takes outside the acceptance radius (ArduPlane's "
+        "'Passed waypoint'): 0 prices the length alone; about a loop's length (2 pi times the turn radius) makes "
+        "it fly within the radius of a TP wherever a loop or less buys that", min=0.0, max=100000.0))
 
 
 @dataclass(frozen=True)

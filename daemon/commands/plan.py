@@ -83,7 +83,8 @@ def main(args: argparse.Namespace) -> int:
 
     flying = FlyingModel.of(cfg.aircraft, alt_amsl_m=mission.home.alt_m + cfg.mission.cruise_alt_m)
     accept = cfg.mission.acceptance_radius_m
-    flown = FlownSearch(flying, accept, cfg.planner.flown_search_s) if cfg.planner.flown_search_s > 0 else None
+    flown = FlownSearch(flying, accept, cfg.planner.flown_search_s, cfg.planner.passed_cost_m) \
+        if cfg.planner.flown_search_s > 0 else None
     routes: dict[str, PlannedRoute] = {}
     for name in names:
         routes[name] = _plan_with_progress(name, lambda name=name: plan_route(

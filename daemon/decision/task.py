@@ -185,7 +185,7 @@ class DecisionTask:
         """Plan the tour from Home in the worker, upload and verify it, and (if asked) fly it."""
         points = np.vstack([np.zeros((1, 2)), self.tps_xy])
         budget = self.cfg.planner.flown_search_s
-        flown = FlownSearch(self.flying, self.cfg.mission.acceptance_radius_m, budget) \
+        flown = FlownSearch(self.flying, self.cfg.mission.acceptance_radius_m, budget, self.cfg.planner.passed_cost_m) \
             if self.flying is not None and budget > 0 else None
         job = PlanJob(epoch=self.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=None, closed=True,
                       obstacles=[], deadline_s=self.cfg.planner.deadline_s,

@@ -13,8 +13,9 @@ points past it: the flight is a Markov chain of legs, and a few legs on from a c
 settled back onto the same lines. A move that gains in its window is confirmed by flying the
 whole tour again (the window's end pose may differ a little) and kept only if the whole gains.
 
-The seed is the SGA's Euclidean tour (Eq. 1): already short, and changed only where turning
-costs more than the polyline saves.
+The seed is the SGA's Euclidean tour (Eq. 1), flown the way round that flies shorter (the polyline
+is the same both ways, the turns are not): already short, and changed only where turning costs more
+than the polyline saves.
 """
 
 from __future__ import annotations
@@ -104,6 +105,10 @@ class _Search:
     def try_move(self, new: list[int], lo: int, hi: int) -> bool:
         if hi - lo > MAX_REVERSAL or self.window_gain(new, lo, hi) <= GAIN_M:
             return False
+        return self.try_whole(new)
+
+    def try_whole(self, new: list[int]) -> bool:
+        """Keep ``new`` if its whole flight costs less."""
         flight = self.fly(new)
         cost = self.cost_of(flight)
         if cost >= self.cost - GAIN_M:
@@ -155,6 +160,9 @@ def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: 
     seed_cost = search.cost
     fixed = {0, len(path) - 1}
     near = near_lists(xy)
+    if path[0] == path[-1] and len(path) > 3:
+        # A closed tour flown the other way round turns the other way at every TP: another flight.
+        search.try_whole(path[::-1])
     for _ in range(max_rounds):
         kept = search.moves
         for v in search.wasted_first():

@@ -77,3 +77,17 @@ def test_plan_route_gives_the_flown_search_its_budget_and_passes_on_its_order():
     assert sorted(stopped.order) == list(range(len(xy)))
     # NN and obstacles are left to themselves
     assert plan_route(xy, algorithm="nn", flown=FlownSearch(SITL_PLANE, ACCEPT_M, 30.0)).polyline_order is None
+
+
+def test_a_price_on_passed_tps_makes_the_search_fly_within_their_radius():
+    """``passed_cost_m`` at a loop's length: the search buys overflights with flown metres, so its tour passes
+    fewer TPs outside the acceptance radius than the length-only search's, at a longer flight."""
+    xy = _dense(12, 1)
+    route = plan_route(xy, algorithm="sga", seed=1)
+    path = [*route.order, route.order[0]]
+    loop_m = 2 * np.pi * SITL_PLANE.turn_radius_m()
+    length_only = refine_flown(xy, path, SITL_PLANE, ACCEPT_M)
+    overflying = refine_flown(xy, path, SITL_PLANE, ACCEPT_M, passed_cost_m=loop_m)
+    assert overflying.prediction.passed < length_only.prediction.passed
+    assert overflying.prediction.length_m > length_only.prediction.length_m
+    assert overflying.cost_m == pytest.approx(overflying.prediction.length_m + loop_m * overflying.prediction.passed)

@@ -56,7 +56,7 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
     """The same scenario on both simulators has the same outcome, and each flight's turn radius,
     climb rate, takeoff distance and upload time per item are measured."""
     builtin = await fly("no_obstacle", 25.0, None)  # the built-in simulator keeps 25x
-    sitl = await fly("no_obstacle", 10.0, str(sitl_binary))
+    sitl = await fly("no_obstacle", 15.0, str(sitl_binary))  # SITL keeps 15x beside the daemon (measured 15.1)
     row = compare("no_obstacle", builtin, sitl)
     assert row["targets_met"]["same_outcome"], row
     # On ArduPlane, as for the other shipped scenarios (test_scenarios_on_sitl.py): complete, nothing decided.
