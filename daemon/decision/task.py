@@ -554,8 +554,10 @@ class DecisionTask:
         self.worker.supersede(self.epoch)
 
     def _reading_age_s(self, sweep: Any) -> float:
-        """Wall seconds since the reading that caused ``sweep``."""
-        return max(0.0, (self.reading_clock() - sweep.reading_t) / max(1e-9, self.speedup))
+        """Wall seconds since the reading that caused ``sweep``, or since it was made when no reading did (a
+        health or timer update: ``reading_t`` None, and the head may still be blocked in it)."""
+        cause = sweep.reading_t if sweep.reading_t is not None else sweep.t
+        return max(0.0, (self.reading_clock() - cause) / max(1e-9, self.speedup))
 
     async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)

@@ -5,6 +5,7 @@ on the track ahead within the block distance is found, one behind or already ans
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pathguard.configuration import Config
 from pathguard.decision.obstacle_map import ObstacleMap
@@ -87,3 +88,20 @@ def test_the_open_side_is_the_one_whose_beam_meets_nothing_or_meets_it_further_o
     assert "right" == open_side(sweep(head=35.0, left=30.0, right=39.0))
     assert open_side(sweep(head=35.0)) is None  # no evidence either way: Table 1 / NN decides
     assert open_side(sweep(head=35.0, left=36.0, right=38.0)) is None  # a face square across: both alike
+
+
+def test_a_blocked_sweep_no_reading_caused_is_aged_from_when_it_was_made():
+    """The reader also publishes on health and timer updates (``reading_t`` None) and the head may still be
+    blocked in them: a reroute started from one is timed from the sweep, not failed on the missing reading."""
+    from dataclasses import replace
+
+    from pathguard.decision.task import DecisionTask
+
+    clock = iter([12.5, 12.5]).__next__
+    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(),
+                        tps_xy=np.zeros((0, 2)), labels=[], reading_clock=clock, speedup=10.0)
+    blocked = sweep(head=20.0)
+    assert blocked["head"].blocked
+    # 1.5 s of the reader's clock at 10x: 0.15 s of wall time
+    assert task._reading_age_s(replace(blocked, t=11.0, reading_t=11.0)) == pytest.approx(0.15)
+    assert task._reading_age_s(replace(blocked, t=12.0, reading_t=None)) == pytest.approx(0.05)
