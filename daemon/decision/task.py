@@ -68,6 +68,9 @@ CLIMB_CLEAR_S = 1.5  # head clear this long, obstacle behind: a climb is over
 UPLOAD_RETRY_S = 1.0  # wall seconds between retries of a reroute upload that failed
 ADOPT_DOWNLOAD_S = 12.0  # ArduPlane's upload timeout (8 s) and a margin
 ROUTE_AHEAD_M = 150.0  # how far along the route in force the map is checked each tick
+# ... for obstacles whose edge is further off than the head's block distance by this much flight: one
+# nearer is the head beam's to answer within the second (a new route racing its decision helps neither)
+ROUTE_LEAD_S = 1.0
 
 
 @dataclass
@@ -504,14 +507,16 @@ class DecisionTask:
         obstacle closer than the safety radius (the map grew: a wall's next link, a face the side beams
         have seen since the route was planned): a new route from here round every known obstacle,
         before the head beam has to find it at its last moment. Each obstacle does this once, while
-        its edge is still further off than the head's block distance."""
+        its edge is still further off than the head's block distance and ROUTE_LEAD_S of flight."""
         if not flying or self.plan is None or s.custom_mode != PlaneMode.AUTO or not math.isfinite(s.e_m) \
                 or (self._flow is not None and not self._flow.done()) or not self.remaining:
             return
         route = clip_route(np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)]), ROUTE_AHEAD_M)
-        safety, reach = self.cfg.avoidance.safety_radius_m, self.reader.threshold_m("head")
-        # Closer in than the head's block distance, the head beam and Table 1 answer (a route planned
-        # from here could not turn in time either).
+        safety = self.cfg.avoidance.safety_radius_m
+        speed = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
+        reach = self.reader.threshold_m("head") + ROUTE_LEAD_S * max(speed, 1.0)
+        # Closer in than the head's block distance (and a second of flight), the head beam and Table 1
+        # answer (a route planned from here could not turn in time either).
         hit = [o for o in self.obstacles.obstacles if o.id not in self._route_told
                and o.surface_distance(s.e_m, s.n_m) > reach
                and route_blocked(route, [(o.x_m, o.y_m, o.radius_m + safety)])]

@@ -72,8 +72,7 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     from pathguard.planning import plan_route
     from pathguard.planning.flown import predict_flown, predicted_m
 
-    # Nothing in the way, nothing to react to in time: 20x (SITL measured 20.2x beside the daemon).
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, speedup=20.0)
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
