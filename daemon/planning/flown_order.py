@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, predict_flown
+from pathguard.planning.problem import distance_matrix
 
 WINDOW = 2  # legs flown past a change before its price is read
 WINDOW_DT_S = 0.2  # a window's flight step: coarser, as the whole flight confirms every move at the fine one
@@ -98,9 +99,7 @@ class _Search:
         got = predict_flown(self.xy[path[s:e + 1]], self.accept, self.model, dt_s=max(self.dt, WINDOW_DT_S),
                             start_heading_rad=float(pose[2]), start_xy=(float(pose[0]), float(pose[1])))
         self.flights += 1
-        if not np.isfinite(got.taken_m[-1]):
-            return math.inf
-        return float(got.taken_m[-1]) + self.passed_cost * int(np.count_nonzero(~got.reached[1:]))
+        return self.cost_of(got)
 
     def try_move(self, new: list[int], lo: int, hi: int) -> bool:
         if hi - lo > MAX_REVERSAL or self.window_gain(new, lo, hi) <= GAIN_M:
@@ -146,7 +145,7 @@ class _Search:
 
 
 def near_lists(xy: np.ndarray, count: int = NEAR) -> list[list[int]]:
-    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    d = distance_matrix(xy)
     np.fill_diagonal(d, np.inf)
     return np.argsort(d, axis=1)[:, :max(1, min(count, len(xy) - 1))].tolist()
 

@@ -470,18 +470,16 @@ class SimFlight:
         taken to the last: only for a flight that kept to that plan (no reroute, replan or resume)."""
         d = self.daemon.decision
         events = self.events
-        if d is None or d.initial_plan is None or events is None or base["reroutes"] or base["replans"] \
-                or events.of_kind("resume_route") or len(base["tps_visited"]) < 2:
+        if d is None or d.initial_plan is None or d.flying is None or events is None or base["reroutes"] \
+                or base["replans"] or events.of_kind("resume_route") or len(base["tps_visited"]) < 2:
             return None
-        from pathguard.planning.flown import FlyingModel, predict_flown, predicted_m
+        from pathguard.planning.flown import predict_flown, predicted_m
 
         plan = d.initial_plan
         rows = [i for i, leg in enumerate(plan.legs) if leg.role not in ("takeoff", "return")]
         tp_rows = [k for k, i in enumerate(rows) if plan.legs[i].role == "tp"]
         xy = np.array([plan.legs[i].xy for i in rows], dtype=float)
-        aircraft = self.daemon.vehicle.aircraft
-        governed = self.daemon.speed.plan.target_m_s if self.daemon.speed is not None else None
-        model = FlyingModel.of(aircraft, governed, self.scenario.frame.alt_m + self.scenario.mission.cruise_alt_m)
+        model = d.flying  # what the planner priced the tour with: the autopilot's aircraft at the governed speed
         prediction = predict_flown(xy, self.daemon.cfg.mission.acceptance_radius_m, model)  # the scenario's, as flown
         reached = events.of_kind("tp_reached")
         t0, t1 = reached[0]["sim_t_s"], reached[-1]["sim_t_s"]

@@ -24,18 +24,17 @@ HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
 
 
-async def fly_on_sitl(name: str, sitl_binary, tmp_path,
-                      speedup: float = SPEEDUP) -> tuple[dict, SimHarness, ArduPlaneSitl]:
+async def fly_on_sitl(name: str, sitl_binary, tmp_path) -> tuple[dict, SimHarness, ArduPlaneSitl]:
     scenario = load_scenario(name)
-    async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=speedup) as sitl:
-        async with SimHarness(scenario, speedup=speedup, out_dir=tmp_path, autopilot_url=sitl.url) as h:
+    async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SPEEDUP) as sitl:
+        async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path, autopilot_url=sitl.url) as h:
             wall0, sim0 = time.monotonic(), sitl.sim_time_s()
             finished = await h.finished()
             rate = (sitl.sim_time_s() - sim0) / (time.monotonic() - wall0)
             summary = h.write_report()
         texts = list(sitl.statustexts)
     assert finished, (tmp_path / "events.jsonl").read_text()[-3000:]
-    assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
+    assert rate >= HONEST_FRACTION * SPEEDUP, f"SITL ran at {rate:.1f}x, the daemon assumed {SPEEDUP:g}x"
     return summary, h, texts
 
 
