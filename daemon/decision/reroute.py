@@ -35,24 +35,39 @@ def side_of(position_xy, heading_deg: float, target_xy) -> Side:
     return "left" if h[0] * d[1] - h[1] * d[0] > 0 else "right"
 
 
+def layout_axis(position_xy, heading_deg: float, centre_xy, course=None) -> np.ndarray:
+    """The unit vector a detour is laid out along: ``course`` when known, else the line of sight to
+    ``centre_xy`` (the heading when on top of it)."""
+    if course is not None and float(np.hypot(*course)) > 1e-6:
+        return np.asarray(course, dtype=float) / float(np.hypot(*course))
+    rel = np.asarray(centre_xy, dtype=float) - np.asarray(position_xy, dtype=float)
+    norm = float(np.hypot(*rel))
+    return rel / norm if norm > 1e-6 else heading_vector(heading_deg)
+
+
 def temporary_tps(position_xy, heading_deg: float, circle: tuple[float, float, float], side: Side,
-                  offset_m: float, face_m: float | None = None) -> np.ndarray:
+                  offset_m: float, face_m: float | None = None, course=None) -> np.ndarray:
     """Two points that take the aircraft past ``circle`` (x, y, inflated radius) on ``side``; the first
-    no further ahead than ``face_m`` (how far ahead the face seen stands, less a margin) when given."""
+    no further ahead than ``face_m`` (how far ahead the face seen stands along ``layout_axis``, less a
+    margin) when given.
+
+    Laid out square to ``course`` (the unit ENU vector of the track over the ground) when given, else to
+    the line of sight to the obstacle: in a crosswind the nose, and the head beam with it, points off
+    the track, and a wall across the track laid out square to the beam would have the first point's
+    sideways step carry it past the face."""
     pos = np.asarray(position_xy, dtype=float)
     centre = np.array(circle[:2], dtype=float)
     radius = float(circle[2])
-    # Axis from the aircraft through the obstacle; fall back to the heading when on top of it.
-    axis = centre - pos
-    norm = float(np.hypot(*axis))
-    axis = axis / norm if norm > 1e-6 else heading_vector(heading_deg)
+    rel = centre - pos
+    axis = layout_axis(pos, heading_deg, centre, course)
     right = np.array([axis[1], -axis[0]])
-    lateral = (radius + offset_m) * (right if side == "right" else -right)
-    along = norm - radius * 0.5
+    ahead, beside = float(rel @ axis), float(rel @ right)
+    step = beside + (radius + offset_m) * (1.0 if side == "right" else -1.0)
+    along = ahead - radius * 0.5
     if face_m is not None:
         along = min(along, max(0.0, face_m))
-    abreast = pos + axis * along + lateral
-    beyond = centre + axis * radius + lateral
+    abreast = pos + axis * along + right * step
+    beyond = pos + axis * (ahead + radius) + right * step
     return np.vstack([abreast, beyond])
 
 
@@ -79,20 +94,21 @@ def nearest_reachable(from_xy, points_xy: np.ndarray, circle: tuple[float, float
 
 
 def plan_reroute(position_xy, heading_deg: float, circle: tuple[float, float, float],
-                 remaining_xy: np.ndarray, side: Side | None, offset_m: float, face_m: float | None = None) -> Reroute:
+                 remaining_xy: np.ndarray, side: Side | None, offset_m: float, face_m: float | None = None,
+                 course=None) -> Reroute:
     """Temporary TPs on ``side`` and the TP to rejoin at: the nearest one reachable without crossing
     the obstacle. With ``side`` None (Table 1 leaves it open) the side is the one toward that TP.
     The second temporary TP (past the far edge) is kept only when the leg from the first to that
-    TP would still cross the obstacle. ``face_m``: see ``temporary_tps``."""
+    TP would still cross the obstacle. ``face_m``, ``course``: see ``temporary_tps``."""
     if not len(remaining_xy):
         side = side or "left"
-        return Reroute(side, temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m), -1)
+        return Reroute(side, temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course), -1)
     if side is None:
         next_tp = nearest_reachable(position_xy, remaining_xy, circle)
         side = side_of(position_xy, heading_deg, remaining_xy[next_tp])
-        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m)
+        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
     else:
-        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m)
+        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
         next_tp = nearest_reachable(temp[-1], remaining_xy, circle)
     leg = segments_clear(temp[:1], remaining_xy[next_tp][None, :], np.array([circle[:2]]), np.array([circle[2]]))
     return Reroute(side, temp[:1] if leg.all() else temp, next_tp)

@@ -36,7 +36,14 @@ from pathguard.decision.mode_arbiter import ModeArbiter
 from pathguard.decision.obstacle_map import ObstacleMap
 from pathguard.decision.progress import TourProgress
 from pathguard.decision.reflex import Reflex
-from pathguard.decision.reroute import Reroute, heading_vector, nearest_reachable, plan_reroute, side_of
+from pathguard.decision.reroute import (
+    Reroute,
+    heading_vector,
+    layout_axis,
+    nearest_reachable,
+    plan_reroute,
+    side_of,
+)
 from pathguard.decision.resume import (
     STATE_VERSION,
     mission_identity,
@@ -55,6 +62,7 @@ from pathguard.link.state import PlaneMode, VehicleState, mode_name
 from pathguard.logs import get_logger
 from pathguard.planning import FlownSearch, plan_route, sga_params_from_config
 from pathguard.planning.flown import FlyingModel
+from pathguard.planning.flyable import RouteCheck
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 from pathguard.report.events import EventLog
 from pathguard.report.stats import percentiles_ms
@@ -355,8 +363,40 @@ class DecisionTask:
         if await self.mission.activate(plan):
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
+            await self._fly_checked(plan, remaining, alt)
         else:
             self.mission.pending, self.mission.pending_try_t = (plan, 1), time.monotonic()
+
+    async def _fly_checked(self, plan: RoutePlan, remaining: list[int], alt: float | None) -> None:
+        """The resume route ``plan`` (nearest neighbour from where the aircraft was) flown through the
+        aircraft's guidance in the worker: where its turns carry it into a keep-out, the same route with
+        guide points replaces it (``planning.flyable``)."""
+        s = self.vehicle.state
+        check = self._flight_check(s, [])
+        if not check or not remaining:
+            return
+        points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        job = PlanJob(epoch=plan.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
+                      closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
+                      algorithm="nn", **check)
+        try:
+            result = await self.worker.plan(job)
+        except WorkerUnavailable as exc:
+            self.events.emit("worker_failed", epoch=plan.epoch, error=str(exc), restarts=self.worker.restarts,
+                             attempt=1)
+            return
+        if not result.ok or not result.guides or plan.epoch != self.epoch or self.plan is not plan \
+                or self.remaining != remaining:
+            return
+        legs = legs_from_route(np.array(result.waypoints_xy)[1:-1], np.array(result.point_index)[1:-1],
+                               {k + 1: tp for k, tp in enumerate(remaining)})
+        if alt is not None:
+            legs = [replace(leg, alt_m=alt) for leg in legs]
+        checked = RoutePlan(plan.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
+        self.events.emit("route_checked", epoch=plan.epoch, **self._checked(result))
+        if await self.mission.activate(checked) and self.plan is checked:
+            await self.mission.resume_auto(1)
+            self.events.emit("plan_active", source="resume_checked", epoch=plan.epoch, retried=False)
 
     # ------------------------------------------------------------------ the loops
     async def run(self) -> None:
@@ -591,9 +631,12 @@ class DecisionTask:
         if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
             toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
             circle = self._barrier_end(obstacle, pos, toward)
-        face_m = obstacle.surface_distance(*pos) - self.cfg.avoidance.safety_radius_m
+        course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
+        axis = layout_axis(pos, s.heading_deg, (obstacle.x_m, obstacle.y_m), course)
+        face_m = float((np.array([obstacle.x_m, obstacle.y_m]) - pos) @ axis) - obstacle.radius_m \
+            - self.cfg.avoidance.safety_radius_m
         rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
-                          face_m=face_m)
+                          face_m=face_m, course=course)
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         self.manoeuvre = Manoeuvre("turn", epoch, set(ids), self.reading_clock(), side=rr.side,
@@ -702,7 +745,8 @@ class DecisionTask:
         job = PlanJob(epoch=epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
                       closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="sga", seed=self.cfg.planner.seed, params=sga_params_from_config(self.cfg.planner),
-                      hang_s=self.worker_hang_s, slow_s=self.worker_slow_s)
+                      hang_s=self.worker_hang_s, slow_s=self.worker_slow_s,
+                      **self._flight_check(self.vehicle.state, [leg.xy for leg in detour]))
         self.worker_hang_s = self.worker_slow_s = 0.0
         for attempt in (1, 2):
             self.events.emit("replan_requested", epoch=epoch, points=len(points), attempt=attempt)
@@ -723,9 +767,29 @@ class DecisionTask:
             self.events.emit("replan_discarded", epoch=result.epoch, current=self.epoch, error=result.error)
             return None
         self.events.emit("replan", epoch=epoch, ms=round(result.ms, 1), length_m=round(result.length_m, 1),
-                         order=[self.labels[order[i]] for i in result.order[:-1]])
+                         order=[self.labels[order[i]] for i in result.order[:-1]], **self._checked(result))
         legs = self.legs.of_route(np.array(result.waypoints_xy), np.array(result.point_index), order)
         return detour + legs
+
+    def _flight_check(self, s: VehicleState, lead: list[tuple[float, float]]) -> dict[str, Any]:
+        """A worker job's ``check`` and ``bodies``: its route flown from where the aircraft is, after ``lead``
+        (the detour already flying), past every mapped obstacle by the safety radius. None without a
+        model of the aircraft's flight or anything mapped."""
+        if self.flying is None or not self.obstacles.obstacles or not math.isfinite(s.e_m):
+            return {}
+        check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
+                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
+                           lead_xy=tuple(tuple(map(float, p)) for p in lead))
+        return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}
+
+    @staticmethod
+    def _checked(result: Any) -> dict[str, Any]:
+        """What the flight check of a worker's route found, for its event."""
+        if result.flown_clearance_m is None:
+            return {}
+        margin = result.flown_clearance_m
+        return {"guides": result.guides, "conflict": result.conflict,
+                "flown_margin_m": round(margin, 1) if math.isfinite(margin) else None}
 
     async def _climb(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,
                      t_reading: float) -> None:

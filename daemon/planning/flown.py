@@ -52,7 +52,7 @@ class FlyingModel:
 class FlownPrediction:
     length_m: float
     time_s: float
-    track_xy: np.ndarray  # (k, 2) ENU metres, one row a second
+    track_xy: np.ndarray  # (k, 2) ENU metres, one row a second (``track_every_s``)
     taken_m: np.ndarray  # (n,) metres flown when each waypoint was taken (0 for the first; NaN if never)
     # (n,) taken inside its acceptance radius (ArduPlane's "Reached waypoint"), not by crossing the line
     # square to the leg through it ("Passed waypoint"); the first counts as reached
@@ -67,11 +67,14 @@ class FlownPrediction:
 
 def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model: FlyingModel, *,
                   start_heading_rad: float | None = None, wind_en: tuple[float, float] = (0.0, 0.0),
-                  dt_s: float = DT_S, start_xy: tuple[float, float] | None = None) -> FlownPrediction:
+                  dt_s: float = DT_S, start_xy: tuple[float, float] | None = None,
+                  track_every_s: float = 1.0, max_m: float = math.inf) -> FlownPrediction:
     """Fly ``waypoints_xy`` from the first (heading ``start_heading_rad``, CCW from east; default: along
     the first leg) to the last; ``accept_m`` per waypoint or one for all. ``start_xy``: the aircraft
     starts there instead of on the first waypoint (which it has just taken: the first leg is tracked
-    from it), as when a stretch of a longer flight is flown again from the pose it was taken at."""
+    from it), as when a stretch of a longer flight is flown again from the pose it was taken at.
+    ``track_every_s``: how often the track is sampled (at least every step); ``max_m``: the flight stops
+    after that many metres."""
     wp = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     if len(wp) < 2:
         return FlownPrediction(0.0, 0.0, wp.copy(), np.zeros(len(wp)))
@@ -98,8 +101,8 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     poses[0] = (*x0, ccw)
     track = [(st.e_m, st.n_m)]
     steps = 0
-    every = max(1, round(1.0 / dt_s))
-    while target < len(wp) and steps < max_steps:
+    every = max(1, round(track_every_s / dt_s))
+    while target < len(wp) and steps < max_steps and length < max_m:
         goal = (float(wp[target, 0]), float(wp[target, 1]))
         pos = (st.e_m, st.n_m)
         l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)

@@ -43,6 +43,10 @@ class PlanJob:
     seed: int | None = None
     params: Any = None  # an SgaParams or a preset name; None: the default preset
     flown: Any = None  # a FlownSearch: the tour improved for its flight, that much longer (before takeoff)
+    # a RouteCheck: the route flown from the aircraft's pose past ``bodies`` (mapped x, y, radius), guide
+    # points added where the flight enters a keep-out (``planning.flyable``), that much longer
+    check: Any = None
+    bodies: list[tuple[float, float, float]] = field(default_factory=list)
     hang_s: float = 0.0  # fault injection: the worker sleeps this long before planning
     slow_s: float = 0.0  # fault injection: the answer comes no sooner than this after the job began, unless superseded
 
@@ -58,6 +62,9 @@ class PlanResult:
     ms: float = 0.0
     error: str = ""
     flown_moves: int = 0  # moves the flown search kept (``PlanJob.flown``)
+    guides: int = 0  # guide points the flight check added (``PlanJob.check``)
+    flown_clearance_m: float | None = None  # the checked flight's least margin outside every keep-out
+    conflict: bool = False  # the checked flight still enters a keep-out
 
 
 def lower_priority(steps: int) -> str | None:
@@ -77,7 +84,10 @@ def _worker_main(conn, newest_epoch) -> None:
     nice_error = lower_priority(WORKER_NICE)  # background work: the event loop wins every contended core
     # A spawned process starts with structlog's defaults (stdout): keep stdout for the parent.
     configure_logging("warning")
+    import numpy as np
+
     from pathguard.planning import plan_route  # imported here: the parent never pays for it
+    from pathguard.planning.flyable import make_flyable
 
     conn.send(("ready", os.getpid(), nice_error))
     while True:
@@ -93,10 +103,17 @@ def _worker_main(conn, newest_epoch) -> None:
                 job.points, start=job.start, end=job.end, closed=job.closed, algorithm=job.algorithm,
                 deadline_s=job.deadline_s, seed=job.seed, obstacles=job.obstacles,
                 cancel=lambda epoch=job.epoch: newest_epoch.value != epoch, params=job.params, flown=job.flown)
+            xy, index, checked = route.waypoints_xy, route.point_index, None
+            if job.check is not None:
+                checked = make_flyable(xy, index, job.bodies, job.check)
+                xy, index = checked.waypoints_xy, checked.point_index
             result = PlanResult(job.epoch, True, list(map(int, route.order)),
-                                [tuple(map(float, p)) for p in route.waypoints_xy], list(map(int, route.point_index)),
-                                float(route.length_m),
-                                (time.perf_counter() - t0) * 1000.0, flown_moves=route.flown_moves)
+                                [tuple(map(float, p)) for p in xy], list(map(int, index)),
+                                float(np.hypot(*np.diff(xy, axis=0).T).sum()) if checked else float(route.length_m),
+                                (time.perf_counter() - t0) * 1000.0, flown_moves=route.flown_moves,
+                                guides=checked.guides if checked else 0,
+                                flown_clearance_m=round(float(checked.clearance_m), 2) if checked else None,
+                                conflict=bool(checked.conflict) if checked else False)
         except Exception as exc:  # the worker reports, the daemon decides
             result = PlanResult(job.epoch, False, error=f"{type(exc).__name__}: {exc}",
                                 ms=(time.perf_counter() - t0) * 1000.0)
@@ -175,7 +192,8 @@ class PlannerWorker:
             try:
                 self._conn.send(job)
                 while True:
-                    flown_s = job.flown.budget_s if job.flown is not None else 0.0
+                    flown_s = (job.flown.budget_s if job.flown is not None else 0.0) + (
+                        job.check.budget_s if job.check is not None else 0.0)
                     result = await self._recv(job.deadline_s + flown_s + job.slow_s + self.margin_s)
                     if isinstance(result, PlanResult) and result.epoch == job.epoch:
                         return result

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -67,3 +69,22 @@ def test_the_first_temporary_tp_stays_short_of_the_face_seen(side):
     assert {side} == {side_of(pos, 0.0, t) for t in bound}
     # Close in (face nearer than the margin) the point is abreast of the aircraft, never behind it.
     assert 0.0 == pytest.approx(temporary_tps(pos, 0.0, circle, side, 60.0, face_m=-4.0)[0][1])
+
+
+def test_in_a_crosswind_the_detour_is_laid_out_square_to_the_track_not_to_the_crabbed_nose():
+    """Flying north over the ground with the nose 22 degrees left (a crosswind from the west), the head beam
+    meets a wall across the track (y = 90) at 39 m. Laid out square to the beam, the first temporary TP's
+    sideways step of 85 m climbs 32 m up the beam's tilted square and lands past the wall; square to the
+    track it stays short of the wall's face, by more than the safety radius."""
+    pos, wall_y = np.array([0.0, 48.0]), 90.0
+    nose = np.array([-math.sin(math.radians(22.0)), math.cos(math.radians(22.0))])
+    hit = pos + nose * ((wall_y - pos[1]) / nose[1])
+    centre = hit + nose * 10.0  # the map's first circle: the nominal radius behind the face seen
+    circle = (float(centre[0]), float(centre[1]), 25.0)
+    beam = temporary_tps(pos, -22.0, circle, "right", 60.0, face_m=float(np.hypot(*(hit - pos))) - 15.0)
+    # the face's distance along the track: the circle's centre less its 10 m radius, less the safety radius
+    track = temporary_tps(pos, -22.0, circle, "right", 60.0, face_m=float(centre[1] - pos[1]) - 10.0 - 15.0,
+                          course=np.array([0.0, 1.0]))
+    assert beam[0][1] > wall_y  # past the face: the turn toward it crosses the wall
+    assert track[0][1] < wall_y - 15.0
+    assert track[0][0] - pos[0] >= 60.0  # and still well out to the side taken

@@ -175,3 +175,31 @@ async def test_a_job_with_a_flown_search_is_given_its_budget_and_its_tour_flies_
     polyline = plan_route(xy, algorithm="sga", seed=2)
     assert predict_flown(np.array(result.waypoints_xy), 15.0, plane).length_m < \
         predict_flown(polyline.waypoints_xy, 15.0, plane).length_m
+
+
+async def test_a_job_with_a_flight_check_answers_the_route_with_guide_points_that_fly_it_clear():
+    """In-flight replans are flown through the aircraft's guidance in the worker: a hairpin beside a mast
+    (``tests/planning/test_flyable.py``) comes back with guide points, and its flight clears the mast."""
+    import math
+
+    from pathguard.planning.flown import FlyingModel, predict_flown
+    from pathguard.planning.flyable import RouteCheck
+
+    mast, a, b, start = (0.0, 0.0, 12.0), (19.2, -24.3), (-620.0, 678.0), (-40.0, -80.0)
+    heading = math.atan2(a[1] - start[1], a[0] - start[0])
+    plane = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    check = RouteCheck(plane, 15.0, 15.0, start_xy=start, start_heading_rad=heading, budget_s=2.0)
+    keep_out = [(0.0, 0.0, math.hypot(*a) - 1.0)]
+    async with PlannerWorker(margin_s=0.3) as worker:
+        plain = await worker.plan(PlanJob(epoch=1, points=[a, b], start=0, end=1, obstacles=keep_out, algorithm="nn"))
+        checked = await worker.plan(PlanJob(epoch=2, points=[a, b], start=0, end=1, obstacles=keep_out,
+                                            algorithm="nn", check=check, bodies=[mast]))
+    assert plain.ok and plain.guides == 0 and plain.flown_clearance_m is None
+    assert checked.ok and checked.guides >= 1 and not checked.conflict and checked.order == plain.order
+
+    def clearance(waypoints) -> float:
+        pred = predict_flown(np.vstack([start, waypoints]), 15.0, plane, start_heading_rad=heading, dt_s=0.05,
+                             track_every_s=0.05)
+        return float(np.hypot(*pred.track_xy.T).min() - mast[2])
+
+    assert clearance(plain.waypoints_xy) < 0.0 < 12.0 < clearance(checked.waypoints_xy)

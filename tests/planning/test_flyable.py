@@ -1,0 +1,88 @@
+"""Routes checked by flying them (``planning.flyable``): a TP beside an obstacle with a hairpin after it
+gets guide points that turn the aircraft away, a route that already flies clear is left as it is."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pathguard.planning import plan_route
+from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning.flyable import RouteCheck, make_flyable
+
+ACCEPT_M = 15.0
+SAFETY_M = 15.0
+X8 = FlyingModel(10.0, 45.0, 15.0, 0.75)  # turns of ~16 m
+SITL_PLANE = FlyingModel(22.0, 65.0, 15.0, 0.75)  # turns of ~35 m
+
+# A mast 2 m wide mapped as a 12 m circle, 31 m from TP A on the leg into it; the route then goes
+# back the way it came, to B far behind, past the mast's far side: a hairpin at A, beside the mast.
+MAST = (0.0, 0.0, 12.0)
+A = np.array([19.2, -24.3])
+B = np.array([-620.0, 678.0])
+START = np.array([-40.0, -80.0])  # flying north-east toward A, south of the mast
+
+
+def _route(point_b: np.ndarray = B) -> tuple[np.ndarray, np.ndarray]:
+    """The planner's route A -> B round the mast (its keep-out narrowed to leave A outside, as the decision's is)."""
+    pts = np.vstack([A, point_b])
+    radius = min(MAST[2] + SAFETY_M + ACCEPT_M, float(np.hypot(*A)) - 1.0)
+    r = plan_route(pts, start=0, end=1, closed=False, algorithm="nn", obstacles=[(MAST[0], MAST[1], radius)])
+    return r.waypoints_xy, r.point_index
+
+
+def _clearance(points: np.ndarray, model: FlyingModel) -> float:
+    """How close the flight of ``points`` (from START, toward A) comes to the mast's mapped edge, flown at
+    the predictor's own step, once it is past A."""
+    heading = math.atan2(*(A - START)[::-1])
+    pred = predict_flown(np.vstack([START, points]), ACCEPT_M, model, start_heading_rad=heading, dt_s=0.05,
+                         track_every_s=0.05)
+    track = pred.track_xy
+    return float(np.hypot(*(track[:, :2] - np.array(MAST[:2])).T).min() - MAST[2])
+
+
+def _check(model: FlyingModel) -> RouteCheck:
+    return RouteCheck(model, ACCEPT_M, SAFETY_M, start_xy=tuple(START),
+                      start_heading_rad=math.atan2(*(A - START)[::-1]), budget_s=2.0)
+
+
+def test_a_hairpin_beside_a_mast_gets_guide_points_that_fly_it_clear():
+    xy, index = _route()
+    before = _clearance(xy, X8)
+    assert before < 0.0  # the polyline clears the keep-out; the turn at A swings through the mast itself
+    got = make_flyable(xy, index, [MAST], _check(X8))
+    assert got.guides >= 1 and not got.conflict
+    # points are only added: the TPs are all there, in order, and the guides are marked as detour points
+    assert got.point_index[got.point_index >= 0].tolist() == index[index >= 0].tolist()
+    assert (got.point_index == -1).sum() == (index == -1).sum() + got.guides
+    after = _clearance(got.waypoints_xy, X8)
+    # flown again at a finer step than the check's: clear of the mapped edge by nearly the safety radius
+    assert after > SAFETY_M - 3.0, after
+    assert got.clearance_m > -1.0
+
+
+def test_a_route_that_flies_clear_is_left_as_it_is():
+    b = np.array([400.0, 160.0])  # on from A away from the mast: no hairpin
+    xy, index = _route(b)
+    got = make_flyable(xy, index, [MAST], _check(X8))
+    assert got.guides == 0 and not got.conflict
+    assert np.array_equal(got.waypoints_xy, xy) and got.clearance_m > 0.0
+
+
+def test_the_lead_already_flying_is_not_changed():
+    """A temporary TP (the NN detour in force) whose own leg crosses the keep-out: not the route's to change."""
+    xy, index = _route(np.array([400.0, 160.0]))
+    check = RouteCheck(X8, ACCEPT_M, SAFETY_M, start_xy=(-60.0, 0.0), start_heading_rad=0.0,
+                       lead_xy=((60.0, 0.0),), budget_s=2.0)
+    got = make_flyable(xy, index, [MAST], check)
+    assert got.conflict and got.guides == 0
+    assert np.array_equal(got.waypoints_xy, xy)
+
+
+def test_at_22_m_s_what_the_check_passes_flies_clear():
+    """SITL's plane (turns of ~35 m) on the same route: the check's verdict holds when flown at a finer step."""
+    xy, index = _route()
+    got = make_flyable(xy, index, [MAST], _check(SITL_PLANE))
+    assert not got.conflict
+    assert _clearance(got.waypoints_xy, SITL_PLANE) > SAFETY_M - 5.0
