@@ -80,6 +80,10 @@ class Sightings:
         self.hold("obstacle", {"sector": sector, **why, "range_m": round(range_m, 2), "epoch": epoch,
                                **obstacle.as_dict()})
 
+    def mapped_by(self, obstacle_id: int) -> str:
+        """The sector whose returns first mapped the obstacle ("track" if none did)."""
+        return self._mapped_by.get(obstacle_id, "track")
+
     def map_returns(self, sweep: Any, s: VehicleState, now: float, *, flying: bool) -> None:
         """Every return the horizontal beams hold for two ticks feeds the map (at the tick's rate, as
         ArduPilot's AP_OADatabase throttles its feed), blocked or not: a wall passed on the side is
@@ -127,7 +131,7 @@ class Sightings:
             along, lateral = float(v @ course), abs(float(v[0] * course[1] - v[1] * course[0]))
             if 0.0 < along - o.radius_m < reach_m and lateral < o.radius_m + TRACK_PASS_M:
                 self.head_obstacle = o.id
-                self.tell(o, self._mapped_by.get(o.id, "track"), along - o.radius_m, trigger="track")
+                self.tell(o, self.mapped_by(o.id), along - o.radius_m, trigger="track")
                 return o, along - o.radius_m
         return None
 

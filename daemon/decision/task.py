@@ -147,6 +147,7 @@ class DecisionTask:
         self._flow: asyncio.Task | None = None
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self._route_told: set[int] = set()  # obstacles found on the route in force (once each)
+        self._detour_told: set[int] = set()  # obstacles found on the path of a turn in force (once each)
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
@@ -487,7 +488,8 @@ class DecisionTask:
         self._start_flow(row, ids, sweep, s)
         return True
 
-    def _start_flow(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, **why: Any) -> None:
+    def _start_flow(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, *, side: str | None = None,
+                    **why: Any) -> None:
         self.epoch += 1
         if self._flow is not None and not self._flow.done():
             self._tell()  # cancelling the older flow logs events of its own: what caused that comes first
@@ -497,7 +499,7 @@ class DecisionTask:
             "head_range_m": round(sweep["head"].range_m or -1, 2), "aileron_deg": row.surfaces.aileron_deg,
             "elevator_deg": row.surfaces.elevator_deg, "rudder_deg": row.surfaces.rudder_deg,
             "throttle_pct": row.surfaces.throttle_pct, **why}))
-        self._launch(self._reroute_flow(self.epoch, row, ids, sweep, s))
+        self._launch(self._reroute_flow(self.epoch, row, ids, sweep, s, side))
 
     def _launch(self, flow: Any) -> None:
         """``flow`` becomes the reroute flow in force (the older one is cancelled by the caller)."""
@@ -540,6 +542,37 @@ class DecisionTask:
         sweep = self.reader.sweep
         self._start_flow(self.table.decide({**sweep.blocked, "head": True}), {obstacle.id}, sweep, s,
                          trigger="track", obstacle=obstacle.id, along_m=round(edge_m, 1))
+        self._tell()
+
+    def _check_detour(self, s: VehicleState, flying: bool) -> None:
+        """A turn in force whose path ahead (its temporary TPs, the TP it committed to) runs into an obstacle
+        mapped since the turn began (a wall's next link, seen by a side beam as the turn swings along the
+        face): the turn is planned again at once round what is known now, on the same side, rather than
+        when the nose meets it (turning, the head beam points anywhere but along the path)."""
+        m = self.manoeuvre
+        if not flying or m is None or m.kind != "turn" or not math.isfinite(s.e_m):
+            return
+        pending = self.mission.pending[0] if self.mission.pending is not None else None
+        plan = pending if pending is not None and pending.epoch == self.epoch else self.plan
+        if plan is None:
+            return
+        first = 1 if plan is pending else (s.mission_current or 1)
+        route = clip_route(np.vstack([self._position(s), plan.route_xy(first)]), ROUTE_AHEAD_M)
+        safety = self.cfg.avoidance.safety_radius_m
+        hit = [o for o in self.obstacles.obstacles if o.id not in m.obstacles and o.id not in self._detour_told
+               and route_blocked(route, [(o.x_m, o.y_m, o.radius_m + safety)])]
+        if not hit:
+            return
+        obstacle = min(hit, key=lambda o: o.surface_distance(s.e_m, s.n_m))
+        self._detour_told.add(obstacle.id)
+        self.sightings.head_obstacle = obstacle.id
+        # told now (as the track check tells what it finds): the head's sighting of it later is no news
+        self.sightings.tell(obstacle, self.sightings.mapped_by(obstacle.id), obstacle.surface_distance(s.e_m, s.n_m),
+                            trigger="detour")
+        sweep = self.reader.sweep
+        self._start_flow(self.table.decide({**sweep.blocked, "head": True}), m.obstacles | {obstacle.id}, sweep, s,
+                         side=m.side, trigger="detour", obstacle=obstacle.id,
+                         along_m=round(obstacle.surface_distance(s.e_m, s.n_m), 1))
         self._tell()
 
     def _check_route(self, s: VehicleState, flying: bool) -> None:
@@ -604,7 +637,8 @@ class DecisionTask:
         cause = sweep.reading_t if sweep.reading_t is not None else sweep.t
         return max(0.0, (self.reading_clock() - cause) / max(1e-9, self.speedup))
 
-    async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState) -> None:
+    async def _reroute_flow(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,
+                            keep_side: str | None = None) -> None:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
         new = not ids <= self._answered
         self._answered = self._answered | ids
@@ -623,7 +657,7 @@ class DecisionTask:
         remaining = self.remaining
         remaining_xy = self.tps_xy[remaining]
         circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
-        side = None if row.nn_side else row.decision
+        side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
         if previous is not None and ids <= previous.obstacles and side in (None, previous.side):
             side = previous.side  # tightening the same turn round the same obstacle: keep its side
@@ -670,11 +704,12 @@ class DecisionTask:
             # whole route follows (the SGA one, or NN's if the worker has none) with the same first items.
             head = self._head_plan(nn_plan)
 
-            def only_head_flies() -> bool:  # ... and the whole route is still to follow
-                return self.plan is head and head is not nn_plan and epoch == self.epoch
+            def only_head_flies() -> bool:  # ... and the whole route is still to follow, and no newer flow
+                # will give one (an obstacle told since opened an epoch but needed no flow of its own)
+                return self.plan is head and head is not nn_plan and self._flow is asyncio.current_task()
 
             nn_active = await self.mission.activate(head)
-            if epoch != self.epoch:  # a newer situation arrived during the upload: its flow flies, not this
+            if self._flow is not asyncio.current_task():  # a newer situation's flow flies, not this
                 self.events.emit("plan_discarded", source="nn", epoch=epoch, current=self.epoch)
                 return
             if nn_active:
@@ -817,6 +852,7 @@ class DecisionTask:
         flying = self.arbiter.flying(s)
         self.sightings.map_returns(self.reader.sweep, s, now, flying=flying)
         self._check_track(s, now, flying)
+        self._check_detour(s, flying)
         self._check_route(s, flying)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=flying, standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
