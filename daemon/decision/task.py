@@ -79,6 +79,7 @@ ROUTE_AHEAD_M = 150.0  # how far along the route in force the map is checked eac
 # ... for obstacles whose edge is further off than the head's block distance by this much flight: one
 # nearer is the head beam's to answer within the second (a new route racing its decision helps neither)
 ROUTE_LEAD_S = 1.0
+SHORT_ROUTE_S = 1.0  # a route in force that leaves remaining TPs out this long is replaced
 
 
 @dataclass
@@ -148,6 +149,8 @@ class DecisionTask:
         self._answered: set[int] = set()  # obstacles a reroute or climb has already been flown for
         self._route_told: set[int] = set()  # obstacles found on the route in force (once each)
         self._detour_told: set[int] = set()  # obstacles found on the path of a turn in force (once each)
+        self._short_told: RoutePlan | None = None  # the last plan found to leave TPs out (once each)
+        self._short_since: float | None = None  # reading-clock time the plan in force was first seen short
         self._resume_failures = 0  # uploads in a row that failed to put a verified mission back after a climb
         self.worker_hang_s = 0.0  # fault injection: the next replan makes the worker hang this long
         self.worker_slow_s = 0.0  # fault injection: the next replan answers no sooner than this
@@ -602,6 +605,32 @@ class DecisionTask:
         self.events.emit("route_blocked", epoch=self.epoch, obstacles=[o.id for o in hit])
         self._launch(self._resume_route("mapped obstacle on the route"))
 
+    def _check_tour_left(self, s: VehicleState, flying: bool) -> None:
+        """AUTO on a route that leaves remaining TPs out, with nothing on its way to fill them in (a head
+        mission, detour + next TP + Home, whose whole route was lost with the flow a climb cut off): a new
+        route from where the aircraft is over every remaining TP, before the mission ends at Home."""
+        plan = self.plan
+        if not flying or plan is None or plan is self._short_told or s.custom_mode != PlaneMode.AUTO \
+                or self.manoeuvre is not None or self.mission.pending is not None or self.failsafe is not None \
+                or (self._flow is not None and not self._flow.done()) or not self.remaining or not s.mission_current:
+            return
+        # from the item before the current one: the TP just taken may not be counted yet (MISSION_CURRENT
+        # moves on before its MISSION_ITEM_REACHED is read), and a short plan is acted on once it stays short
+        ahead = {leg.tp for leg in plan.legs[max(0, s.mission_current - 2):] if leg.role == "tp"}
+        left_out = [tp for tp in self.remaining if tp not in ahead]
+        now = self.reading_clock()
+        if not left_out:
+            self._short_since = None
+            return
+        self._short_since = self._short_since if self._short_since is not None else now
+        if now - self._short_since < SHORT_ROUTE_S:
+            return
+        self._short_told, self._short_since = plan, None
+        self._open_epoch()
+        self.events.emit("route_short", epoch=self.epoch, source=plan.source,
+                         left_out=[self.labels[tp] for tp in left_out])
+        self._launch(self._resume_route("TPs left out of the route in force"))
+
     def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
         """Does the route in force, from where the aircraft is, run into these obstacles themselves
         (not their safety margin: close in, the aircraft may already be inside that)?"""
@@ -854,6 +883,7 @@ class DecisionTask:
         self._check_track(s, now, flying)
         self._check_detour(s, flying)
         self._check_route(s, flying)
+        self._check_tour_left(s, flying)
         await self.lidar_failsafe.check(self.reader.sweep, s, flying=flying, standing_down=self.standing_down,
                                         tps_remain=bool(self.remaining))
         await self.mission.restore_changed()

@@ -78,6 +78,9 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
          pose: np.ndarray | None = None, max_m: float = math.inf) -> _Flight:
     """Fly ``points`` from the first (the aircraft, or the route's first point), or from ``pose`` (e, n,
     heading CCW from east) where the first was taken in a longer flight; ``max_m`` of it at most."""
+    if len(points) < 2:  # nothing to fly
+        return _Flight(math.inf, -1, -1, math.inf, points[-1] if len(points) else np.zeros(2), 0.0,
+                       np.zeros(len(points)), np.zeros((len(points), 3)))
     heading = check.start_heading_rad if pose is None else float(pose[2])
     pred = predict_flown(points, check.accept_m, check.model, start_heading_rad=heading, wind_en=check.wind_en,
                          dt_s=CHECK_DT_S, track_every_s=CHECK_DT_S,

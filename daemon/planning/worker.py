@@ -105,8 +105,11 @@ def _worker_main(conn, newest_epoch) -> None:
                 cancel=lambda epoch=job.epoch: newest_epoch.value != epoch, params=job.params, flown=job.flown)
             xy, index, checked = route.waypoints_xy, route.point_index, None
             if job.check is not None:
-                checked = make_flyable(xy, index, job.bodies, job.check)
-                xy, index = checked.waypoints_xy, checked.point_index
+                try:
+                    checked = make_flyable(xy, index, job.bodies, job.check)
+                    xy, index = checked.waypoints_xy, checked.point_index
+                except Exception as exc:  # the route planned still stands: better unchecked than none
+                    log.error("flight_check_failed", epoch=job.epoch, error=f"{type(exc).__name__}: {exc}")
             result = PlanResult(job.epoch, True, list(map(int, route.order)),
                                 [tuple(map(float, p)) for p in xy], list(map(int, index)),
                                 float(np.hypot(*np.diff(xy, axis=0).T).sum()) if checked else float(route.length_m),

@@ -30,3 +30,25 @@ async def test_a_tower_mapped_beside_one_leg_moves_the_next_leg_before_the_nose_
     assert h.of_kind("resume_route")[0]["reason"] == "mapped obstacle on the route"
     assert not [e for e in h.of_kind("obstacle") if e["id"] in blocked["obstacles"]]  # never the head's to find
     assert summary["min_clearance_m"] > 15.0, summary  # the safety radius: a route planned, not a last-moment turn
+
+
+async def test_a_route_in_force_that_leaves_tps_out_is_replaced_before_the_mission_ends_at_home(tmp_path):
+    """The state a reroute flow cut off by a climb leaves behind: the short head mission (the next TP, then
+    Home) in force and the whole route lost with the flow. ArduPlane would fly it to Home and RTL there with
+    TPs unvisited; the decision task sees the TPs left out and flies a new route over them from where the
+    aircraft is (``route_short``), so the flight still visits every TP and ends at Home."""
+    from pathguard.decision.active_route import Leg, RoutePlan
+
+    async with SimHarness("no_obstacle", speedup=25, out_dir=tmp_path) as h:
+        await h.wait_for("tp_reached", timeout=60)
+        d = h.daemon.decision
+        nxt = d.remaining[0]
+        head = RoutePlan(d.epoch, "nn", tuple(d.mission.framed([Leg("tp", tuple(d.tps_xy[nxt]), nxt)], takeoff=False)))
+        assert await d.mission.activate(head)
+        await d.mission.resume_auto(1)
+        assert await h.finished(timeout=120)
+        summary = h.summary()
+    (short,) = h.of_kind("route_short")
+    assert short["left_out"] and d.labels[nxt] not in short["left_out"]
+    assert summary["completed"] and summary["home_reached"], summary
+    assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
