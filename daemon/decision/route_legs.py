@@ -81,10 +81,18 @@ class RouteLegs:
                            obstacles=self.circles(points))
         return detour + self.of_route(route.waypoints_xy, route.point_index, order)
 
+    def points_from(self, pos: np.ndarray, remaining: list[int]) -> np.ndarray:
+        """Points of a route from ``pos`` over the remaining TPs to Home: ``pos`` first, Home last."""
+        return np.vstack([np.asarray(pos, dtype=float)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+
+    def path_legs(self, xy: np.ndarray, index: np.ndarray, remaining: list[int]) -> list[Leg]:
+        """A route over ``points_from``'s points (its waypoints and their point index) as legs, the
+        start and Home left off."""
+        return legs_from_route(xy[1:-1], index[1:-1], {k + 1: tp for k, tp in enumerate(remaining)})
+
     def nn_from(self, pos: np.ndarray, remaining: list[int]) -> list[Leg]:
         """Nearest neighbour from ``pos`` over the remaining TPs to Home, round every known obstacle."""
-        points = np.vstack([np.asarray(pos, dtype=float)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        points = self.points_from(pos, remaining)
         route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
                            obstacles=self.circles(points))
-        return legs_from_route(route.waypoints_xy[1:-1], route.point_index[1:-1],
-                               {k + 1: tp for k, tp in enumerate(remaining)})
+        return self.path_legs(route.waypoints_xy, route.point_index, remaining)

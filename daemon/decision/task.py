@@ -357,21 +357,25 @@ class DecisionTask:
         remaining = self.remaining
         if legs is None:
             legs = self.legs.nn_from(self._position(s), remaining)
-        alt = None
-        if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
-            alt = self.lidar_failsafe.raised_alt_m
-            legs = [replace(leg, alt_m=alt) for leg in legs]
-        plan = RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
+        plan = self._resume_plan(legs)
         self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"],
                          detour=any(leg.role == "temp" for leg in legs))
         if await self.mission.activate(plan):
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
-            await self._fly_checked(plan, remaining, alt)
+            await self._fly_checked(plan, remaining)
         else:
             self.mission.pending, self.mission.pending_try_t = (plan, 1), time.monotonic()
 
-    async def _fly_checked(self, plan: RoutePlan, remaining: list[int], alt: float | None) -> None:
+    def _resume_plan(self, legs: list[Leg]) -> RoutePlan:
+        """``legs`` as a resume mission of this epoch: raised while the LIDAR failsafe flies on raised."""
+        alt = None
+        if self.failsafe == "continue_raised":  # the sensor is still out: the route stays raised
+            alt = self.lidar_failsafe.raised_alt_m
+            legs = [replace(leg, alt_m=alt) for leg in legs]
+        return RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
+
+    async def _fly_checked(self, plan: RoutePlan, remaining: list[int]) -> None:
         """The resume route ``plan`` (nearest neighbour from where the aircraft was) flown through the
         aircraft's guidance in the worker: where its turns carry it into a keep-out, the same route with
         guide points replaces it (``planning.flyable``)."""
@@ -379,7 +383,7 @@ class DecisionTask:
         check = self._flight_check(s, [])
         if not check or not remaining:
             return
-        points = np.vstack([self._position(s)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        points = self.legs.points_from(self._position(s), remaining)
         job = PlanJob(epoch=plan.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
                       closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="nn", **check)
@@ -392,11 +396,8 @@ class DecisionTask:
         if not result.ok or not result.guides or plan.epoch != self.epoch or self.plan is not plan \
                 or self.remaining != remaining:
             return
-        legs = legs_from_route(np.array(result.waypoints_xy)[1:-1], np.array(result.point_index)[1:-1],
-                               {k + 1: tp for k, tp in enumerate(remaining)})
-        if alt is not None:
-            legs = [replace(leg, alt_m=alt) for leg in legs]
-        checked = RoutePlan(plan.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
+        checked = self._resume_plan(self.legs.path_legs(np.array(result.waypoints_xy), np.array(result.point_index),
+                                                        remaining))
         self.events.emit("route_checked", epoch=plan.epoch, **self._checked(result))
         if await self.mission.activate(checked) and self.plan is checked:
             await self.mission.resume_auto(1)
@@ -555,27 +556,23 @@ class DecisionTask:
         m = self.manoeuvre
         if not flying or m is None or m.kind != "turn" or not math.isfinite(s.e_m):
             return
-        pending = self.mission.pending[0] if self.mission.pending is not None else None
-        plan = pending if pending is not None and pending.epoch == self.epoch else self.plan
-        if plan is None:
+        route = self._route_flown(s)
+        if route is None:
             return
-        first = 1 if plan is pending else (s.mission_current or 1)
-        route = clip_route(np.vstack([self._position(s), plan.route_xy(first)]), ROUTE_AHEAD_M)
+        route = clip_route(route, ROUTE_AHEAD_M)
         safety = self.cfg.avoidance.safety_radius_m
         hit = [o for o in self.obstacles.obstacles if o.id not in m.obstacles and o.id not in self._detour_told
                and route_blocked(route, [(o.x_m, o.y_m, o.radius_m + safety)])]
         if not hit:
             return
-        obstacle = min(hit, key=lambda o: o.surface_distance(s.e_m, s.n_m))
+        edge_m, obstacle = min(((o.surface_distance(s.e_m, s.n_m), o) for o in hit), key=lambda pair: pair[0])
         self._detour_told.add(obstacle.id)
         self.sightings.head_obstacle = obstacle.id
         # told now (as the track check tells what it finds): the head's sighting of it later is no news
-        self.sightings.tell(obstacle, self.sightings.mapped_by(obstacle.id), obstacle.surface_distance(s.e_m, s.n_m),
-                            trigger="detour")
+        self.sightings.tell(obstacle, self.sightings.mapped_by(obstacle.id), edge_m, trigger="detour")
         sweep = self.reader.sweep
         self._start_flow(self.table.decide({**sweep.blocked, "head": True}), m.obstacles | {obstacle.id}, sweep, s,
-                         side=m.side, trigger="detour", obstacle=obstacle.id,
-                         along_m=round(obstacle.surface_distance(s.e_m, s.n_m), 1))
+                         side=m.side, trigger="detour", obstacle=obstacle.id, along_m=round(edge_m, 1))
         self._tell()
 
     def _check_route(self, s: VehicleState, flying: bool) -> None:
@@ -631,16 +628,22 @@ class DecisionTask:
                          left_out=[self.labels[tp] for tp in left_out])
         self._launch(self._resume_route("TPs left out of the route in force"))
 
-    def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
-        """Does the route in force, from where the aircraft is, run into these obstacles themselves
-        (not their safety margin: close in, the aircraft may already be inside that)?"""
-        # A reroute still being uploaded is what the aircraft flies (its reflex already steers there).
+    def _route_flown(self, s: VehicleState) -> np.ndarray | None:
+        """The polyline the aircraft flies from where it is: the route in force from its current item, or a
+        reroute of this epoch still being uploaded (its reflex already steers there) from its first."""
         pending = self.mission.pending[0] if self.mission.pending is not None else None
         plan = pending if pending is not None and pending.epoch == self.epoch else self.plan
         if plan is None:
-            return True
+            return None
         first = 1 if plan is pending else (s.mission_current or 1)
-        route = np.vstack([self._position(s), plan.route_xy(first)])
+        return np.vstack([self._position(s), plan.route_xy(first)])
+
+    def _route_hits_obstacles(self, s: VehicleState, ids: set[int]) -> bool:
+        """Does the route in force, from where the aircraft is, run into these obstacles themselves
+        (not their safety margin: close in, the aircraft may already be inside that)?"""
+        route = self._route_flown(s)
+        if route is None:
+            return True
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles if o.id in ids]
         return route_blocked(route, bodies)
 

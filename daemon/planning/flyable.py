@@ -99,7 +99,7 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     if not len(inside):
         return _Flight(math.inf, -1, -1, margin, track[-1], pred.length_m, pred.taken_m, pred.taken_pose)
     i = int(inside[0])
-    flown = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(track, axis=0).T))])[i]
+    flown = _cumulative_m(track)[i]
     taken = np.nan_to_num(pred.taken_m, nan=math.inf)
     target = int(np.count_nonzero(taken <= flown))
     return _Flight(float(flown), int(np.argmin(gap[i])), min(target, len(points) - 1), margin, track[-1],
@@ -107,9 +107,14 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
                    pred.taken_pose)
 
 
+def _cumulative_m(points: np.ndarray) -> np.ndarray:
+    """Metres along the polyline ``points`` at each of them."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+
+
 def _within(points: np.ndarray, horizon_m: float) -> int:
     """How many of ``points`` the horizon takes in (one past it, so the last leg is flown whole)."""
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    cum = _cumulative_m(points)
     return int(min(len(points), np.searchsorted(cum, horizon_m) + 1))
 
 
