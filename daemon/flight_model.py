@@ -1,6 +1,6 @@
 """Kinematic fixed-wing flight model and L1-style guidance, in the local ENU frame around Home.
 
-The aircraft turns at heading rate k·g·tan(bank)/V, k = TURN_EFFICIENCY as measured on ArduPlane SITL's
+The aircraft turns at heading rate k·g·tan(bank)/V, k = turn_efficiency(airspeed) as measured on ArduPlane SITL's
 plane (a coordinated turn has k = 1), so a steady bank gives the turn radius r = V²/(k·g·tan(bank)).
 Bank follows its demand with a rate limit and a short lag, climb rate and airspeed follow theirs
 within the TECS climb/sink and airspeed limits, and wind adds to the air-relative velocity. Pure
@@ -18,13 +18,24 @@ ROLL_RATE_MAX_RAD_S = math.radians(90.0)
 ROLL_TAU_S = 0.25
 CLIMB_TAU_S = 0.8
 AIRSPEED_ACCEL_M_S2 = 2.0
-AIRSPEED_DECEL_M_S2 = 1.0  # SITL's plane: ~15 s from 26 m/s at the end of the takeoff to 11 m/s
+AIRSPEED_DECEL_M_S2 = 0.7  # level; SITL's plane: ~0.65 m/s^2 from 17 m/s after the takeoff's turn
 TAKEOFF_ACCEL_M_S2 = 8.3  # SITL's plane at full throttle: 0 to 18 m/s in ~2 s on the ground
 TAKEOFF_CLIMB_ACCEL_M_S2 = 3.0  # ... and 15 to 26 m/s in the ~4 s climb to 30 m
 LANDED_DECEL_M_S2 = 3.0
-# Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it
-# (measured over its banked samples in no_obstacle), so the L1 loop banks harder for the same circle.
+# Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it up to
+# its 22 m/s cruise (measured over its banked samples at 8-24 m/s), so the L1 loop banks harder for the same
+# circle; faster, as it leaves a full-throttle takeoff at 28-30 m/s, at ~0.5 (0.50-0.58 at 24-34 m/s in
+# no_obstacle flown at 10 and at 22 m/s): the turn back over Home runs that much wider before it tightens.
 TURN_EFFICIENCY = 0.74
+TURN_EFFICIENCY_FAST = 0.5
+# SITL's air is this much warmer than ISA where its Home is (~640 m): its plane flies 1.062 times AIRSPEED_CRUISE
+# over the ground with no wind (gs 10.62 at 10.0 m/s, three stretches of left_turn), ISA's thinning alone gives 1.031.
+SITL_WARMER_K = 17.0
+# What SITL's airframe climbs at, whatever TECS_CLMB_MAX asks: ~2.2 m/s at 10 m/s (GUIDED and AUTO climbs
+# over the climb scenario's wall with TECS_CLMB_MAX 5, shedding ~1 m/s of airspeed), ~8 m/s at 27 m/s (the
+# full-throttle takeoff climb); in between as a line through the two.
+AIRFRAME_CLIMB = ((10.0, 2.2), (27.0, 8.0))
+FAST_FROM_M_S, FAST_AT_M_S = 22.0, 30.0  # equivalent airspeed: TURN_EFFICIENCY up to the one, _FAST from the other
 DEAD_ASTERN = 1e-9  # |sin| of the angle off astern within which a target counts as dead astern
 
 
@@ -91,11 +102,12 @@ class Wind:
         return self.mean[0] + self._gust[0], self.mean[1] + self._gust[1]
 
 
-def eas2tas(alt_amsl_m: float) -> float:
-    """True over equivalent airspeed in the ISA troposphere: ArduPlane holds equivalent airspeed (AIRSPEED_CRUISE),
-    so at SITL's 640 m it flies ~3 % faster than that through the air."""
-    temperature = 288.15 - 0.0065 * max(-500.0, min(alt_amsl_m, 11000.0))
-    return 1.0 / math.sqrt((temperature / 288.15) ** 4.2559)
+def eas2tas(alt_amsl_m: float, warmer_k: float = 0.0) -> float:
+    """True over equivalent airspeed in the ISA troposphere (``warmer_k`` above its temperature): ArduPlane holds
+    equivalent airspeed (AIRSPEED_CRUISE), so at SITL's 640 m it flies ~3 % faster than that through the air
+    (ISA), ~6 % in SITL's own air (SITL_WARMER_K)."""
+    isa = 288.15 - 0.0065 * max(-500.0, min(alt_amsl_m, 11000.0))
+    return math.sqrt((288.15 / isa) ** 5.2559 * (isa + warmer_k) / 288.15)
 
 
 def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[float, float],
@@ -113,13 +125,15 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     v_cmd = max(limits.airspeed_min_m_s, min(limits.airspeed_max_m_s, demand.airspeed_m_s))
     dv = v_cmd - state.airspeed_m_s
     accel = TAKEOFF_CLIMB_ACCEL_M_S2 if demand.full_throttle else AIRSPEED_ACCEL_M_S2
-    state.airspeed_m_s += max(-AIRSPEED_DECEL_M_S2 * dt, min(accel * dt, dv))
+    decel = AIRSPEED_DECEL_M_S2 / math.cos(state.roll_rad) ** 2  # the induced drag of a bank: load factor squared
+    state.airspeed_m_s += max(-decel * dt, min(accel * dt, dv))
 
-    climb_cmd = max(-limits.sink_m_s, min(limits.climb_m_s, demand.climb_m_s))
+    climb_max = limits.climb_m_s if demand.full_throttle else min(limits.climb_m_s, airframe_climb(state.airspeed_m_s))
+    climb_cmd = max(-limits.sink_m_s, min(climb_max, demand.climb_m_s))
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)
 
     v = max(state.airspeed_m_s, 0.1) * tas_ratio
-    turn_rate = TURN_EFFICIENCY * G_M_S2 * math.tan(state.roll_rad) / v
+    turn_rate = turn_efficiency(state.airspeed_m_s) * G_M_S2 * math.tan(state.roll_rad) / v
     state.heading_rad = (state.heading_rad + turn_rate * dt) % (2 * math.pi)
     v_h = math.sqrt(max(0.0, v * v - state.climb_m_s**2))
     state.ve_m_s = v_h * math.sin(state.heading_rad) + wind_en[0]
@@ -130,6 +144,18 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     if state.u_m <= 0.0 and state.climb_m_s <= 0.0:
         # Touched down: the model has no crash, it just stops on the ground.
         state.u_m, state.climb_m_s, state.roll_rad, state.on_ground = 0.0, 0.0, 0.0, True
+
+
+def airframe_climb(airspeed_m_s: float) -> float:
+    """The climb rate SITL's airframe manages at this equivalent airspeed (AIRFRAME_CLIMB, at least 0.5 m/s)."""
+    (v0, c0), (v1, c1) = AIRFRAME_CLIMB
+    return max(0.5, c0 + (airspeed_m_s - v0) * (c1 - c0) / (v1 - v0))
+
+
+def turn_efficiency(airspeed_m_s: float) -> float:
+    """The fraction of the coordinated turn rate SITL's plane turns at, at this equivalent airspeed."""
+    x = (airspeed_m_s - FAST_FROM_M_S) / (FAST_AT_M_S - FAST_FROM_M_S)
+    return TURN_EFFICIENCY + (TURN_EFFICIENCY_FAST - TURN_EFFICIENCY) * max(0.0, min(1.0, x))
 
 
 def _step_ground(state: AircraftState, demand: Demand, limits: Limits, dt: float) -> None:
@@ -178,7 +204,9 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
 
 def track_carrot(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float],
                  l1_m: float) -> tuple[float, float]:
-    """Point L1 ahead along the line a→b from the projection of ``pos`` (b if near its end)."""
+    """Point L1 ahead along the line a→b from the projection of ``pos`` (b if near its end). Further off the
+    line than L1 / √2, the point is as far ahead as the line is aside: AP_L1_Control limits its track capture
+    angle to 45 degrees (sine_Nu1 within ±0.7071), so a far-off aircraft closes the line at 45, not 90."""
     ab = (b[0] - a[0], b[1] - a[1])
     length = math.hypot(*ab)
     if length < 1e-6:
@@ -187,7 +215,7 @@ def track_carrot(pos: tuple[float, float], a: tuple[float, float], b: tuple[floa
     ap = (pos[0] - a[0], pos[1] - a[1])
     along = ap[0] * ux + ap[1] * uy
     xtrack = -ap[0] * uy + ap[1] * ux
-    ahead = math.sqrt(max(l1_m * l1_m - xtrack * xtrack, 0.0))
+    ahead = math.sqrt(max(l1_m * l1_m - xtrack * xtrack, xtrack * xtrack))
     s = along + ahead
     if s >= length:
         return b

@@ -24,6 +24,7 @@ HELP = "built-in simulator vs ArduPlane SITL on the same scenarios: outcome, tim
 # reroute to a side; climb: a climb over a low obstacle.
 SCENARIOS = ("no_obstacle", "figure6", "left_turn", "climb")
 TARGETS = {"time_diff_pct": 5.0, "distance_diff_pct": 5.0, "track_p95_m": 15.0}
+TRACK_WINDOW_M = 100.0  # along-track: wider than 5 % of a flight's length, narrower than the loops it flies
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -64,8 +65,45 @@ def airborne(samples: np.ndarray) -> np.ndarray:
     return samples[moving[0]:] if len(moving) else samples[:0]
 
 
-def track_distance_m(a: np.ndarray, b: np.ndarray, n: int = 1000) -> dict[str, float | None]:
-    """Distances between two tracks at the same fraction of their along-track length (p50/p95/max)."""
+def _by_length(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The track resampled every ``step_m`` metres along it: (along-track distance, points)."""
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    u = np.arange(0.0, s[-1] + step_m, step_m)
+    return u, np.column_stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])])
+
+
+def _stats(d: np.ndarray) -> dict[str, float | None]:
+    return {"p50": round(float(np.percentile(d, 50)), 1), "p95": round(float(np.percentile(d, 95)), 1),
+            "max": round(float(d.max()), 1)}
+
+
+def track_distance_m(a: np.ndarray, b: np.ndarray, window_m: float = TRACK_WINDOW_M,
+                     step_m: float = 2.0) -> dict[str, float | None]:
+    """How far apart two tracks run (p50/p95/max): from every point of each, the nearest point of the other
+    within ``window_m`` of the same fraction of its along-track length. The window keeps a point to the
+    same part of the flight (not a later leg crossing it); within it, a track a few per cent longer is not
+    counted as apart (``same_fraction_m`` does that; flight time and distance are compared on their own)."""
+    if len(a) < 2 or len(b) < 2:
+        return {"p50": None, "p95": None, "max": None}
+    ua, pa = _by_length(a[:, 1:3], step_m)
+    ub, pb = _by_length(b[:, 1:3], step_m)
+    out = []
+    for p, up, q, uq in ((pa, ua, pb, ub), (pb, ub, pa, ua)):
+        centre = up * (uq[-1] / max(up[-1], 1e-9))
+        lo = np.searchsorted(uq, centre - window_m)
+        hi = np.minimum(np.searchsorted(uq, centre + window_m, side="right"), len(uq))
+        width = int((hi - lo).max())
+        j = lo[:, None] + np.arange(width)[None, :]
+        inside = j < hi[:, None]
+        j = np.minimum(j, len(uq) - 1)
+        d = np.hypot(q[j, 0] - p[:, 0, None], q[j, 1] - p[:, 1, None])
+        out.append(np.where(inside, d, np.inf).min(axis=1))
+    return _stats(np.concatenate(out))
+
+
+def same_fraction_m(a: np.ndarray, b: np.ndarray, n: int = 1000) -> dict[str, float | None]:
+    """Distances between two tracks at the same fraction of their along-track length (p50/p95/max): a
+    difference in length anywhere shows as distance everywhere after it."""
     def at_progress(xy: np.ndarray) -> np.ndarray:
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
         u = np.linspace(0.0, s[-1], n)
@@ -73,9 +111,7 @@ def track_distance_m(a: np.ndarray, b: np.ndarray, n: int = 1000) -> dict[str, f
 
     if len(a) < 2 or len(b) < 2:
         return {"p50": None, "p95": None, "max": None}
-    d = np.hypot(*(at_progress(a[:, 1:3]) - at_progress(b[:, 1:3])).T)
-    return {"p50": round(float(np.percentile(d, 50)), 1), "p95": round(float(np.percentile(d, 95)), 1),
-            "max": round(float(d.max()), 1)}
+    return _stats(np.hypot(*(at_progress(a[:, 1:3]) - at_progress(b[:, 1:3])).T))
 
 
 def _circle_fit(xy: np.ndarray) -> float | None:
@@ -145,10 +181,12 @@ def compare(name: str, builtin: dict[str, Any], sitl: dict[str, Any]) -> dict[st
     def pct(x: float, ref: float) -> float | None:
         return round(100.0 * abs(x - ref) / ref, 1) if ref else None
 
-    track = track_distance_m(airborne(builtin["samples"]), airborne(sitl["samples"]))
+    flown_a, flown_b = airborne(builtin["samples"]), airborne(sitl["samples"])
+    track = track_distance_m(flown_a, flown_b)
     pa, pb = physics(builtin), physics(sitl)
     diff = {"time_diff_pct": pct(a["flight_time_s"], b["flight_time_s"]),
             "distance_diff_pct": pct(a["distance_m"], b["distance_m"]), "track_m": track,
+            "same_fraction_m": same_fraction_m(flown_a, flown_b),
             "same_takeoff_turn": pa["takeoff_turn"] is not None and pa["takeoff_turn"] == pb["takeoff_turn"]}
     met = {"same_outcome": all(same.values()),
            "time": diff["time_diff_pct"] is not None and diff["time_diff_pct"] <= TARGETS["time_diff_pct"],

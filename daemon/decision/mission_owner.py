@@ -11,13 +11,14 @@ link loss or an autopilot reboot (``Vehicle.recoveries``) is mended here: the pl
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from typing import Any
 
 from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan
-from pathguard.link.missions import build_mission_items, with_home_passes
+from pathguard.link.missions import build_mission_items, takeoff_turn_point, with_home_passes
 from pathguard.link.state import PlaneMode
 from pathguard.report.events import EventLog
 
@@ -52,12 +53,19 @@ class MissionOwner:
                  for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
         return build_mission_items(route, mission_cfg, self.vehicle.frame)
 
-    def framed(self, legs: list[Leg], *, takeoff: bool, home_alt_m: float | None = None) -> list[Leg]:
+    def framed(self, legs: list[Leg], *, takeoff: bool, home_alt_m: float | None = None,
+               takeoff_heading_deg: float = math.nan) -> list[Leg]:
         """The legs as they map onto mission seq 1..N: a takeoff first (then over Home, when the tour is
-        to start there: NAV_TAKEOFF ends some way out along the takeoff heading), the return last
-        (a waypoint over Home, at ``home_alt_m`` or cruise, then NAV_RETURN_TO_LAUNCH)."""
+        to start there: NAV_TAKEOFF ends some way out along the takeoff heading; the turn back is decided by a
+        point on one side when that heading is known), the return last (a waypoint over Home, at
+        ``home_alt_m`` or cruise, then NAV_RETURN_TO_LAUNCH)."""
         head = [Leg("takeoff", (0.0, 0.0))] if takeoff else []
         tour = with_home_passes(legs, Leg("home", (0.0, 0.0), None, home_alt_m), self.cfg.mission, takeoff=takeoff)
+        if head and tour and tour[0].role == "home" and legs and math.isfinite(takeoff_heading_deg):
+            a = self.vehicle.aircraft
+            radius = a.turn_radius_m(max(a.airspeed_cruise_m_s, a.airspeed_max_m_s))
+            turn = takeoff_turn_point(takeoff_heading_deg, legs[0].xy, self.cfg.mission.takeoff_alt_m, radius)
+            head.append(Leg("detour", turn))
         return [*head, *tour, Leg("return", (0.0, 0.0))]
 
     @staticmethod

@@ -93,6 +93,7 @@ class Manoeuvre:
     side: str | None = None
     next_tp: int | None = None  # the TP a turn committed to (index into the mission's TPs)
     resume_plan: RoutePlan | None = None  # the plan ``resume_seq`` numbers (a later upload may have replaced it)
+    decision: str | None = None  # Table 1's decision it flies
 
 
 @dataclass
@@ -225,7 +226,8 @@ class DecisionTask:
             order, waypoints, index = [order[0], *order[:0:-1]], waypoints[::-1], index[::-1]
         tp_of_point = {i + 1: i for i in range(len(self.tps_xy))}
         legs = legs_from_route(waypoints[1:-1], index[1:-1], tp_of_point)
-        plan = RoutePlan(self.epoch, "initial", tuple(self.mission.framed(legs, takeoff=self.cfg.mission.takeoff)))
+        plan = RoutePlan(self.epoch, "initial", tuple(self.mission.framed(
+            legs, takeoff=self.cfg.mission.takeoff, takeoff_heading_deg=self.vehicle.state.heading_deg)))
         self.events.emit("plan", source="initial", algorithm=source, order=[self.labels[i - 1] for i in order[1:]],
                          length_m=round(float(length_m), 1), flown_moves=moves)
         if not await self.mission.activate(plan, takeoff=self.cfg.mission.takeoff):
@@ -483,8 +485,17 @@ class DecisionTask:
         row = self.table.decide(sweep.blocked)
         urgent = ((sweep["head"].range_m or math.inf) < URGENT_FRACTION * self.cfg.lidar.block_range_m
                   and self._route_hits_obstacles(s, ids))
-        if self.manoeuvre is not None and ids <= self.manoeuvre.obstacles and not urgent:
+        m = self.manoeuvre
+        if m is not None and ids <= m.obstacles and not urgent:
             return False  # the manoeuvre in force already answers this obstacle
+        if m is not None and m.kind == "climb" and row.decision == m.decision and not urgent \
+                and self.sightings.head_obstacle in m.obstacles:
+            # Climbing over what the head still sees, the side beams meet more of what flanks it (a wall's
+            # next links): the climb answers those too, rather than starting again (how soon they are told
+            # depends on how the sweeps fall, and a second climb flow is the same climb).
+            m.obstacles |= ids
+            m.epoch = self.epoch
+            return False
         if self.manoeuvre is None and not ids - self._answered and not urgent:
             route = np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)])
             if not route_blocked(route, self.legs.circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
@@ -705,9 +716,12 @@ class DecisionTask:
                           face_m=face_m, course=course)
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
+        if keep_side is None or previous is None:
+            # The detour trigger plans the turn in force again (what the side beams mapped since): the same
+            # reroute, counted once whether or not its first route was up before the map grew.
+            self.reroutes += 1
         self.manoeuvre = Manoeuvre("turn", epoch, set(ids), self.reading_clock(), side=rr.side,
                                    next_tp=remaining[rr.next_tp] if remaining else None)
-        self.reroutes += 1
         self.temporary_xy.extend(map(tuple, rr.temporary_xy.tolist()))
         self._detour = {"epoch": epoch, "temporary": [[round(v, 2) for v in p] for p in rr.temporary_xy.tolist()],
                         "next_tp": self.manoeuvre.next_tp, "side": rr.side}
@@ -865,7 +879,7 @@ class DecisionTask:
         leg = self.plan.role_of(seq)
         target = np.array(leg.xy) if leg is not None and leg.role != "return" else np.zeros(2)
         self.manoeuvre = Manoeuvre("climb", epoch, set(ids), self.reading_clock(), resume_seq=seq,
-                                   resume_plan=self.plan)
+                                   resume_plan=self.plan, decision=row.decision)
         self.reroutes += 1
         reflex = await self.reflex.start(row, target, s.alt_rel_m + gain, t_reading, self._tell)
         try:

@@ -118,6 +118,35 @@ def with_home_passes(route: Sequence[T], home: T, mission_cfg: MissionConfig, *,
     return [*head, *route, *tail]
 
 
+# SITL's plane at full throttle: airborne ~35 m down the runway, then ~0.29 m up per metre flown (30 m up at
+# 115-137 m out, the takeoff done at 135-160 m).
+TAKEOFF_RUN_M = 35.0
+TAKEOFF_CLIMB_GRADIENT = 0.29
+TAKEOFF_END_SPREAD_M = 40.0  # how far beyond that estimate NAV_TAKEOFF may end: the turn point lies further on
+ON_THE_LINE = math.sin(math.radians(15.0))  # a first point this close to the takeoff line's bearing: turn left
+TAKEOFF_TURN_MIN_M = 50.0  # the climb ends fast (SITL's plane at 28-30 m/s, whatever its cruise): a wide turn
+
+
+def takeoff_turn_point(heading_deg: float, first_xy: Sequence[float], takeoff_alt_m: float,
+                       radius_m: float) -> tuple[float, float]:
+    """A waypoint that decides which way the aircraft turns back over Home after NAV_TAKEOFF (ENU metres).
+
+    NAV_TAKEOFF climbs straight along ``heading_deg`` and leaves Home dead astern: ArduPlane then turns either
+    way (a sub-metre drift in the climb decides; SITL's plane went right in 9 of 12 flights). This point lies
+    ahead of where the climb ends and a turn radius (at least TAKEOFF_TURN_MIN_M) to the side away from the
+    tour's first point ``first_xy`` (left when that lies within 15 degrees of the takeoff line, ahead or
+    astern, where the heading's last tenth of a degree would decide): the aircraft turns that way to it, and
+    comes back over Home headed to the side of the first point."""
+    h = math.radians(heading_deg)
+    ahead = (math.sin(h), math.cos(h))
+    right = (ahead[1], -ahead[0])
+    aside = first_xy[0] * right[0] + first_xy[1] * right[1]
+    side = 1.0 if aside < -ON_THE_LINE * math.hypot(*first_xy) else -1.0
+    r = max(radius_m, TAKEOFF_TURN_MIN_M)
+    out = TAKEOFF_RUN_M + takeoff_alt_m / TAKEOFF_CLIMB_GRADIENT + TAKEOFF_END_SPREAD_M + r
+    return (ahead[0] * out + side * r * right[0], ahead[1] * out + side * r * right[1])
+
+
 def renumber(items: Sequence[MissionItem]) -> list[MissionItem]:
     """Copies with seq 0..N-1 and exactly one current item (seq 0), as MAVSDK requires."""
     out = []

@@ -686,6 +686,10 @@ class SimAutopilot:
                 ok, why = v.disarm(force)
             if not ok:
                 v.text(SEV_CRITICAL, why)
+            else:
+                # At once, as for a mode change: SITL's 1 Hz heartbeat runs on its own clock, so at a speedup
+                # the armed state shows within a fraction of a simulated second, not one wall second.
+                self._send(self._heartbeat())
             return A if ok else F
         if c == mavlink.MAV_CMD_DO_SET_MODE:
             if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:

@@ -283,7 +283,7 @@ class Vehicle:
         demand = self._demand(sticks, dt)
         wind = self.wind.step(dt)
         flight.step(self.state, demand, self._limits(), wind if not self.state.on_ground else (0.0, 0.0), dt,
-                    flight.eas2tas(self.frame.alt_m + self.state.u_m))
+                    flight.eas2tas(self.frame.alt_m + self.state.u_m, flight.SITL_WARMER_K))
         if self.mode == Mode.AUTO and self.armed:
             self._verify(dt)
 

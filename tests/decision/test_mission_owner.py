@@ -5,6 +5,7 @@ failed upload the link answered with LOITER is kept to retry at the item that wa
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 
@@ -204,3 +205,27 @@ def test_a_reloaded_config_reaches_every_part_of_the_decision_task() -> None:
     assert ("rtl", new.mission.cruise_alt_m + 45.0) == (task.lidar_failsafe.cfg.avoidance.lidar_failsafe,
                                                        task.lidar_failsafe.raised_alt_m)
     assert task.mission.cfg is new
+
+
+def test_a_takeoff_with_a_known_heading_gets_the_turn_back_over_home_decided() -> None:
+    """Flown from the ground with the takeoff heading known, the mission gets a point after NAV_TAKEOFF on the
+    side away from the first TP (left when the first TP lies on the takeoff line), then the pass over Home;
+    with no heading, or no takeoff, it has none."""
+    from types import SimpleNamespace
+
+    from pathguard.aircraft import Aircraft
+
+    owner = MissionOwner(Config(), vehicle=SimpleNamespace(aircraft=Aircraft()), events=EventLog())
+    legs = [Leg("tp", (300.0, 300.0), 0), Leg("tp", (0.0, 300.0), 1)]
+    framed = owner.framed(legs, takeoff=True, takeoff_heading_deg=0.0)
+    assert ["takeoff", "detour", "home", "tp", "tp", "home", "return"] == [leg.role for leg in framed]
+    turn = framed[1].xy
+    assert turn[0] < -40.0 < 150.0 < turn[1]  # ahead of the climb-out and to the left: the first TP is right
+    east = owner.framed([Leg("tp", (-300.0, 300.0), 0)], takeoff=True, takeoff_heading_deg=0.0)[1].xy
+    assert east[0] == pytest.approx(-turn[0]) and east[1] == pytest.approx(turn[1])
+    for dead_ahead in (0.3, 179.7):  # the first TP on the line ahead, then astern: left either way
+        first = owner.framed([Leg("tp", (0.0, 300.0), 0)], takeoff=True, takeoff_heading_deg=dead_ahead)[1].xy
+        h = math.radians(dead_ahead)
+        assert first[0] * math.cos(h) - first[1] * math.sin(h) < -40.0  # left of the takeoff line
+    assert "detour" not in [leg.role for leg in owner.framed(legs, takeoff=True)]
+    assert "detour" not in [leg.role for leg in owner.framed(legs, takeoff=False, takeoff_heading_deg=0.0)]

@@ -54,14 +54,17 @@ def test_bank_is_limited():
 
 
 def test_climb_and_sink_limits():
-    """Climb and sink rates never exceed TECS_CLMB_MAX / TECS_SINK_MAX."""
-    st = airborne()
-    rates = []
-    for demand in (50.0, -50.0):
-        for _ in range(500):
-            flight.step(st, Demand(0.0, demand, 10.0), LIMITS, (0.0, 0.0), 0.02)
-            rates.append(st.climb_m_s)
-    assert (3.0, -4.0) == (round(max(rates), 3), round(min(rates), 3))
+    """Climb and sink rates never exceed TECS_CLMB_MAX / TECS_SINK_MAX, and the climb never what SITL's airframe
+    manages at that airspeed (2.2 m/s at 10 m/s, whatever TECS_CLMB_MAX asks)."""
+    for speed, climb_max in ((16.0, 3.0), (10.0, 2.2)):
+        st = airborne(speed)
+        rates = []
+        for demand in (50.0, -50.0):
+            for _ in range(500):
+                flight.step(st, Demand(0.0, demand, speed), LIMITS, (0.0, 0.0), 0.02)
+                rates.append(st.climb_m_s)
+        assert (climb_max, -4.0) == (round(max(rates), 3), round(min(rates), 3))
+    assert flight.airframe_climb(27.0) == pytest.approx(8.0)
 
 
 def test_fbwa_full_roll_override_turns_at_the_bank_limit():
@@ -76,7 +79,7 @@ def test_fbwa_full_roll_override_turns_at_the_bank_limit():
         v.step(0.02, now_wall=0.0)
         if k > 1000:
             pts.append((v.state.e_m, v.state.n_m))
-    true_speed = 10.0 * flight.eas2tas(v.frame.alt_m + 100.0)  # ArduPlane holds equivalent airspeed
+    true_speed = 10.0 * flight.eas2tas(v.frame.alt_m + 100.0, flight.SITL_WARMER_K)  # ArduPlane holds EAS
     expected = true_speed**2 / (flight.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(45.0)))
     assert round(expected, 1) == round(circle_radius(np.array(pts)), 1)
 
@@ -85,6 +88,7 @@ def test_equivalent_airspeed_is_flown_faster_up_high():
     """ISA: at sea level true and equivalent airspeed agree; at SITL's ~640 m the air is ~6 % thinner."""
     assert 1.0 == flight.eas2tas(0.0)
     assert 1.032 == pytest.approx(flight.eas2tas(644.0), abs=0.001)
+    assert 1.062 == pytest.approx(flight.eas2tas(634.0, flight.SITL_WARMER_K), abs=0.001)  # SITL's, measured
     st = airborne(20.0)
     for _ in range(100):
         flight.step(st, Demand(0.0, 0.0, 20.0), Limits(0.7, 3.0, 4.0, 10.0, 30.0), (0.0, 0.0), 0.1, 1.05)
@@ -167,3 +171,28 @@ def test_flown_straight_at_a_waypoint_the_track_does_not_come_back_to_the_first_
         return v.state.n_m
 
     assert offset_halfway(False) > 4.0 > 1.0 > abs(offset_halfway(True))
+
+
+def test_far_off_its_leg_the_aircraft_closes_it_at_45_degrees():
+    """AP_L1_Control limits the track capture angle to 45 degrees: from 200 m beside a leg with a 60 m L1,
+    the point flown at lies as far ahead as the leg is aside; within L1 / sqrt(2), L1 away on the leg."""
+    carrot = flight.track_carrot((200.0, 100.0), (0.0, 0.0), (0.0, 1000.0), 60.0)
+    assert carrot == pytest.approx((0.0, 300.0))
+    near = flight.track_carrot((30.0, 100.0), (0.0, 0.0), (0.0, 1000.0), 60.0)
+    assert near == pytest.approx((0.0, 100.0 + math.sqrt(60.0**2 - 30.0**2)))
+
+
+def test_the_turn_is_wider_at_the_speed_a_takeoff_ends_at_and_a_bank_slows_the_aircraft():
+    """SITL's plane turns at 0.74 of the coordinated rate up to 22 m/s and at 0.5 from 30 m/s; slowing down,
+    a 45-degree bank sheds airspeed twice as fast as level flight (the load factor squared)."""
+    assert flight.turn_efficiency(10.0) == flight.turn_efficiency(22.0) == flight.TURN_EFFICIENCY
+    assert flight.turn_efficiency(26.0) == pytest.approx((flight.TURN_EFFICIENCY + flight.TURN_EFFICIENCY_FAST) / 2)
+    assert flight.turn_efficiency(34.0) == flight.TURN_EFFICIENCY_FAST
+    slowed = {}
+    for bank in (0.0, 45.0):
+        st = airborne(28.0)
+        st.roll_rad = math.radians(bank)
+        flight.step(st, Demand(math.radians(bank), 0.0, 10.0), LIMITS, (0.0, 0.0), 0.1)
+        slowed[bank] = 28.0 - st.airspeed_m_s
+    assert slowed[0.0] == pytest.approx(flight.AIRSPEED_DECEL_M_S2 * 0.1)
+    assert slowed[45.0] == pytest.approx(slowed[0.0] * 2.0, rel=0.01)

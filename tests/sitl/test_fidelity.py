@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pathguard.bench.fidelity import _circle_fit, compare, fly, physics, track_distance_m
+from pathguard.bench.fidelity import _circle_fit, compare, fly, physics, same_fraction_m, track_distance_m
 
 
 def samples(xy: np.ndarray, dt: float = 0.1) -> np.ndarray:
@@ -23,6 +23,19 @@ def test_track_distance_matches_points_by_along_track_progress():
     shifted = b.copy()
     shifted[:, 1] += 7.0
     assert {"p50": 7.0, "p95": 7.0, "max": 7.0} == track_distance_m(a, shifted)
+
+
+def test_a_track_a_little_longer_is_not_counted_apart_but_a_loop_elsewhere_is():
+    """The same path with 30 m more of it before the start is 0 m apart but for those 30 m (the fraction-matched
+    distance counts the offset all along); a 60 m wide detour in the middle of one is ~60 m apart."""
+    line = np.column_stack([np.zeros(200), np.linspace(0, 2000, 200)])
+    longer = samples(np.vstack([np.column_stack([np.zeros(4), np.linspace(-30, -7.5, 4)]), line]))
+    a = samples(line)
+    assert 0.0 == pytest.approx(track_distance_m(a, longer)["p95"], abs=0.5)
+    assert same_fraction_m(a, longer)["p50"] > 10.0
+    bent = line.copy()
+    bent[90:110, 0] = 60.0
+    assert 55.0 < track_distance_m(a, samples(bent))["max"] <= 60.0
 
 
 def test_turn_radius_is_fitted_from_the_flown_circle():
@@ -70,4 +83,6 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
         assert all(measured[k] is not None for k in ("turn_radius_m", "climb_rate_m_s", "takeoff_distance_m",
                                                      "upload_ms_per_item")), measured
     assert row["track_m"]["p95"] is not None
-    assert {row["builtin"]["takeoff_turn"], row["sitl"]["takeoff_turn"]} <= {"left", "right"}, row
+    # The turn back over Home after the climb-out is decided by the mission's point beside it: the same on both.
+    assert row["builtin"]["takeoff_turn"] in ("left", "right"), row
+    assert row["builtin"]["takeoff_turn"] == row["sitl"]["takeoff_turn"], row
