@@ -69,7 +69,9 @@ class MissionConfig:
         "waypoint acceptance radius (NAV_WAYPOINT param 2)", min=1.0, max=500.0))
     start_at_home: bool = field(default=True, metadata=meta(
         "after the takeoff, fly over Home first, so the tour's first leg starts at Home as planned (ArduPlane's "
-        "NAV_TAKEOFF ends 150-200 m out along the takeoff heading, then goes direct to the next item)"))
+        "NAV_TAKEOFF ends 150-200 m out along the takeoff heading, then goes direct to the next item); with the "
+        "takeoff heading known, a waypoint beside the climb-out decides which way it turns back (away from the "
+        "first TP)"))
     return_home: Literal["rtl", "waypoint"] = field(default="rtl", metadata=meta(
         "end the mission with a waypoint over Home then NAV_RETURN_TO_LAUNCH ('rtl'), or a final waypoint at "
         "Home only"))

@@ -204,9 +204,7 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
 
 def track_carrot(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float],
                  l1_m: float) -> tuple[float, float]:
-    """Point L1 ahead along the line a→b from the projection of ``pos`` (b if near its end). Further off the
-    line than L1 / √2, the point is as far ahead as the line is aside: AP_L1_Control limits its track capture
-    angle to 45 degrees (sine_Nu1 within ±0.7071), so a far-off aircraft closes the line at 45, not 90."""
+    """Point L1 ahead along the line a→b from the projection of ``pos`` (b if near its end)."""
     ab = (b[0] - a[0], b[1] - a[1])
     length = math.hypot(*ab)
     if length < 1e-6:
@@ -215,7 +213,7 @@ def track_carrot(pos: tuple[float, float], a: tuple[float, float], b: tuple[floa
     ap = (pos[0] - a[0], pos[1] - a[1])
     along = ap[0] * ux + ap[1] * uy
     xtrack = -ap[0] * uy + ap[1] * ux
-    ahead = math.sqrt(max(l1_m * l1_m - xtrack * xtrack, xtrack * xtrack))
+    ahead = math.sqrt(max(l1_m * l1_m - xtrack * xtrack, 0.0))
     s = along + ahead
     if s >= length:
         return b

@@ -105,3 +105,29 @@ def test_a_blocked_sweep_no_reading_caused_is_aged_from_when_it_was_made():
     # 1.5 s of the reader's clock at 10x: 0.15 s of wall time
     assert task._reading_age_s(replace(blocked, t=11.0, reading_t=11.0)) == pytest.approx(0.15)
     assert task._reading_age_s(replace(blocked, t=12.0, reading_t=None)) == pytest.approx(0.05)
+
+
+def test_a_climb_the_side_beams_see_more_of_the_wall_beside_is_the_same_climb():
+    """Climbing over what the head sees, with the sides blocked by a wall's wings: when the side beams meet the
+    wings further along (new obstacles, told, a newer epoch), the climb in force answers them too: no second
+    climb flow, and the climb can still end (its epoch is the newest). A head sighting of something new does."""
+    from dataclasses import replace
+
+    from pathguard.decision.task import DecisionTask, Manoeuvre
+
+    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(),
+                        tps_xy=np.zeros((0, 2)), labels=[], reading_clock=lambda: 10.0, speedup=10.0)
+    started = []
+    task._start_flow = lambda row, ids, *a, **k: started.append(set(ids))  # type: ignore[method-assign]
+    first = sweep(head=38.0, left=13.0, right=13.0, up=None)
+    assert task._decide(first, NORTH)
+    assert 1 == len(started) and "climb" == task.table.decide(first.blocked).decision
+    task.manoeuvre = Manoeuvre("climb", task.epoch, set(started[0]), 10.0, decision="climb")
+    on = replace(NORTH, n_m=25.0)
+    wings = sweep(head=13.0, left=35.0, right=35.0, up=None)  # 25 m on: the same head return, more beside
+    assert not task._decide(wings, on)
+    assert 1 == len(started)
+    assert task.manoeuvre.epoch == task.epoch and len(task.manoeuvre.obstacles) == 5
+    beyond = sweep(head=39.0, left=35.0, right=35.0, up=None)  # the head meets something else
+    assert task._decide(beyond, on)
+    assert 2 == len(started)

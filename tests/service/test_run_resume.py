@@ -33,6 +33,7 @@ from .run_kit import (
 SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
 SPEEDUP = 5.0
 SITL_SPEEDUP = 5.0  # SITL keeps 5x beside three daemon processes' start-ups on 2 cores
+HOME_PASS = 3  # the mission item flying back over Home after the takeoff (1 NAV_TAKEOFF, 2 the turn point)
 FAILSAFE_SPEEDUP = 15.0  # no obstacle on that flight: nothing to react to in time
 HONEST_FRACTION = 0.8  # the failsafe flight's autopilot clock must run at least this fraction of its speedup
 PASS_M = 20.0  # within this of a TP counts as passing it (acceptance radius 15 m)
@@ -172,7 +173,8 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
             # In AUTO near cruise height, flying back over Home after the takeoff: a restart takes 1-2 s of wall
             # time, 50-100 m at this speedup, so the kill lands where that gap cannot carry the aircraft up to
             # the tower unwatched (on the leg to TP1 it is within that of it; at speedup 1 it would be 10-20 m).
-            return lambda: (t := sim.truth).alt_rel_m > 40.0 and t.mode == 10 and t.mission_current == 2
+            # Items: 1 the takeoff, 2 the point that decides the turn back, 3 the pass over Home.
+            return lambda: (t := sim.truth).alt_rel_m > 20.0 and t.mode == 10 and t.mission_current == HOME_PASS
 
         def reflex_sent():  # the reroute's reposition is on the wire: a GUIDED detour, its upload next
             before = sim.received["COMMAND_INT"]
@@ -222,7 +224,7 @@ def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, 
             def check() -> bool:
                 t, hb, cur = sitl.truth(), heartbeat(), sitl.latest("MISSION_CURRENT")
                 return (t is not None and hb is not None and cur is not None and hb.custom_mode == 10
-                        and t.alt_rel_m > 40.0 and cur.seq == 2)
+                        and t.alt_rel_m > 20.0 and cur.seq == HOME_PASS)  # SITL's plane sinks to ~25 m in its turn back
             return check
 
         def in_guided():  # the reflex of a reroute: ArduPlane flies the GUIDED detour

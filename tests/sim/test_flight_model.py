@@ -173,13 +173,6 @@ def test_flown_straight_at_a_waypoint_the_track_does_not_come_back_to_the_first_
     assert offset_halfway(False) > 4.0 > 1.0 > abs(offset_halfway(True))
 
 
-def test_far_off_its_leg_the_aircraft_closes_it_at_45_degrees():
-    """AP_L1_Control limits the track capture angle to 45 degrees: from 200 m beside a leg with a 60 m L1,
-    the point flown at lies as far ahead as the leg is aside; within L1 / sqrt(2), L1 away on the leg."""
-    carrot = flight.track_carrot((200.0, 100.0), (0.0, 0.0), (0.0, 1000.0), 60.0)
-    assert carrot == pytest.approx((0.0, 300.0))
-    near = flight.track_carrot((30.0, 100.0), (0.0, 0.0), (0.0, 1000.0), 60.0)
-    assert near == pytest.approx((0.0, 100.0 + math.sqrt(60.0**2 - 30.0**2)))
 
 
 def test_the_turn_is_wider_at_the_speed_a_takeoff_ends_at_and_a_bank_slows_the_aircraft():
