@@ -128,7 +128,9 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     decel = AIRSPEED_DECEL_M_S2 / math.cos(state.roll_rad) ** 2  # the induced drag of a bank: load factor squared
     state.airspeed_m_s += max(-decel * dt, min(accel * dt, dv))
 
-    climb_max = limits.climb_m_s if demand.full_throttle else min(limits.climb_m_s, airframe_climb(state.airspeed_m_s))
+    climb_max = limits.climb_m_s
+    if demand.climb_m_s > 0.0 and not demand.full_throttle:  # a level or sinking demand needs no airframe limit
+        climb_max = min(climb_max, airframe_climb(state.airspeed_m_s))
     climb_cmd = max(-limits.sink_m_s, min(climb_max, demand.climb_m_s))
     state.climb_m_s += (climb_cmd - state.climb_m_s) * min(1.0, dt / CLIMB_TAU_S)
 
@@ -154,6 +156,8 @@ def airframe_climb(airspeed_m_s: float) -> float:
 
 def turn_efficiency(airspeed_m_s: float) -> float:
     """The fraction of the coordinated turn rate SITL's plane turns at, at this equivalent airspeed."""
+    if airspeed_m_s <= FAST_FROM_M_S:
+        return TURN_EFFICIENCY
     x = (airspeed_m_s - FAST_FROM_M_S) / (FAST_AT_M_S - FAST_FROM_M_S)
     return TURN_EFFICIENCY + (TURN_EFFICIENCY_FAST - TURN_EFFICIENCY) * max(0.0, min(1.0, x))
 

@@ -13,11 +13,13 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from pathguard.commands import common
+from pathguard.planning.problem import cumulative_m
 
 HELP = "built-in simulator vs ArduPlane SITL on the same scenarios: outcome, time, distance, track, physics"
 # no_obstacle: takeoff and 90-degree turns; figure6: a GUIDED reposition and NN reroute; left_turn: a
@@ -65,10 +67,10 @@ def airborne(samples: np.ndarray) -> np.ndarray:
     return samples[moving[0]:] if len(moving) else samples[:0]
 
 
-def _by_length(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The track resampled every ``step_m`` metres along it: (along-track distance, points)."""
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-    u = np.arange(0.0, s[-1] + step_m, step_m)
+def _resampled(xy: np.ndarray, along: Callable[[float], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The track at the along-track distances ``along(length)`` gives: (those distances, the points there)."""
+    s = cumulative_m(xy)
+    u = along(s[-1])
     return u, np.column_stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])])
 
 
@@ -85,8 +87,8 @@ def track_distance_m(a: np.ndarray, b: np.ndarray, window_m: float = TRACK_WINDO
     counted as apart (``same_fraction_m`` does that; flight time and distance are compared on their own)."""
     if len(a) < 2 or len(b) < 2:
         return {"p50": None, "p95": None, "max": None}
-    ua, pa = _by_length(a[:, 1:3], step_m)
-    ub, pb = _by_length(b[:, 1:3], step_m)
+    ua, pa = _resampled(a[:, 1:3], lambda length: np.arange(0.0, length + step_m, step_m))
+    ub, pb = _resampled(b[:, 1:3], lambda length: np.arange(0.0, length + step_m, step_m))
     out = []
     for p, up, q, uq in ((pa, ua, pb, ub), (pb, ub, pa, ua)):
         centre = up * (uq[-1] / max(up[-1], 1e-9))
@@ -104,14 +106,11 @@ def track_distance_m(a: np.ndarray, b: np.ndarray, window_m: float = TRACK_WINDO
 def same_fraction_m(a: np.ndarray, b: np.ndarray, n: int = 1000) -> dict[str, float | None]:
     """Distances between two tracks at the same fraction of their along-track length (p50/p95/max): a
     difference in length anywhere shows as distance everywhere after it."""
-    def at_progress(xy: np.ndarray) -> np.ndarray:
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-        u = np.linspace(0.0, s[-1], n)
-        return np.column_stack([np.interp(u, s, xy[:, 0]), np.interp(u, s, xy[:, 1])])
-
     if len(a) < 2 or len(b) < 2:
         return {"p50": None, "p95": None, "max": None}
-    return _stats(np.hypot(*(at_progress(a[:, 1:3]) - at_progress(b[:, 1:3])).T))
+    _, pa = _resampled(a[:, 1:3], lambda length: np.linspace(0.0, length, n))
+    _, pb = _resampled(b[:, 1:3], lambda length: np.linspace(0.0, length, n))
+    return _stats(np.hypot(*(pa - pb).T))
 
 
 def _circle_fit(xy: np.ndarray) -> float | None:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning.problem import cumulative_m
 
 CHECK_DT_S = 0.25  # flight step of the check: turns of 15-50 m are resolved to 2.5-5.5 m
 ANGLES = 16  # candidate guide points round an obstacle, and half as many round the turn's waypoint
@@ -99,7 +100,7 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     if not len(inside):
         return _Flight(math.inf, -1, -1, margin, track[-1], pred.length_m, pred.taken_m, pred.taken_pose)
     i = int(inside[0])
-    flown = _cumulative_m(track)[i]
+    flown = cumulative_m(track)[i]
     taken = np.nan_to_num(pred.taken_m, nan=math.inf)
     target = int(np.count_nonzero(taken <= flown))
     return _Flight(float(flown), int(np.argmin(gap[i])), min(target, len(points) - 1), margin, track[-1],
@@ -107,14 +108,9 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
                    pred.taken_pose)
 
 
-def _cumulative_m(points: np.ndarray) -> np.ndarray:
-    """Metres along the polyline ``points`` at each of them."""
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
-
-
 def _within(points: np.ndarray, horizon_m: float) -> int:
     """How many of ``points`` the horizon takes in (one past it, so the last leg is flown whole)."""
-    cum = _cumulative_m(points)
+    cum = cumulative_m(points)
     return int(min(len(points), np.searchsorted(cum, horizon_m) + 1))
 
 

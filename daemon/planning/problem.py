@@ -50,6 +50,11 @@ def distance_matrix(xy: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
 
 
+def cumulative_m(xy: np.ndarray) -> np.ndarray:
+    """Metres along the polyline ``xy`` at each of its points (0 at the first)."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+
+
 @dataclass(frozen=True)
 class Problem:
     """A closed-tour problem over ``m`` nodes (the points, plus one dummy for open paths)."""
