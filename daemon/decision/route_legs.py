@@ -90,6 +90,24 @@ class RouteLegs:
         start and Home left off."""
         return legs_from_route(xy[1:-1], index[1:-1], {k + 1: tp for k, tp in enumerate(remaining)})
 
+    @staticmethod
+    def given_points(pos: np.ndarray, legs: list[Leg]) -> np.ndarray:
+        """Points of the route ``legs`` flown from ``pos``: ``pos`` first, the legs' points, Home last."""
+        return np.vstack([np.asarray(pos, dtype=float)[None, :], np.array([leg.xy for leg in legs]).reshape(-1, 2),
+                          np.zeros((1, 2))])
+
+    @staticmethod
+    def given_legs(xy: np.ndarray, index: np.ndarray, legs: list[Leg]) -> list[Leg]:
+        """A route over ``given_points``' points (its waypoints and their point index) as legs: each of
+        ``legs`` as it was, the points added between them as detours, the start and Home left off."""
+        out = []
+        for p, i in zip(np.asarray(xy), np.asarray(index), strict=True):
+            if i < 0:
+                out.append(Leg("detour", (float(p[0]), float(p[1]))))
+            elif 1 <= i <= len(legs):
+                out.append(legs[int(i) - 1])
+        return out
+
     def nn_from(self, pos: np.ndarray, remaining: list[int]) -> list[Leg]:
         """Nearest neighbour from ``pos`` over the remaining TPs to Home, round every known obstacle."""
         points = self.points_from(pos, remaining)

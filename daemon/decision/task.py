@@ -365,7 +365,7 @@ class DecisionTask:
         if await self.mission.activate(plan):
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
-            await self._fly_checked(plan, remaining)
+            await self._fly_checked(plan, remaining, legs)
         else:
             self.mission.pending, self.mission.pending_try_t = (plan, 1), time.monotonic()
 
@@ -377,18 +377,18 @@ class DecisionTask:
             legs = [replace(leg, alt_m=alt) for leg in legs]
         return RoutePlan(self.epoch, "resume", tuple(self.mission.framed(legs, takeoff=False, home_alt_m=alt)))
 
-    async def _fly_checked(self, plan: RoutePlan, remaining: list[int]) -> None:
-        """The resume route ``plan`` (nearest neighbour from where the aircraft was) flown through the
-        aircraft's guidance in the worker: where its turns carry it into a keep-out, the same route with
-        guide points replaces it (``planning.flyable``)."""
+    async def _fly_checked(self, plan: RoutePlan, remaining: list[int], legs: list[Leg]) -> None:
+        """The resume route ``plan`` (``legs`` from where the aircraft was) flown through the aircraft's
+        guidance in the worker: where its turns carry it into a keep-out, the same route, in the same
+        order, with guide points replaces it (``planning.flyable``)."""
         s = self.vehicle.state
         check = self._flight_check(s, [])
-        if not check or not remaining:
+        if not check or not legs:
             return
-        points = self.legs.points_from(self._position(s), remaining)
+        points = self.legs.given_points(self._position(s), legs)
         job = PlanJob(epoch=plan.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=len(points) - 1,
                       closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
-                      algorithm="nn", **check)
+                      algorithm="given", **check)
         try:
             result = await self.worker.plan(job)
         except WorkerUnavailable as exc:
@@ -398,8 +398,8 @@ class DecisionTask:
         if not result.ok or not result.guides or plan.epoch != self.epoch or self.plan is not plan \
                 or self.remaining != remaining:
             return
-        checked = self._resume_plan(self.legs.path_legs(np.array(result.waypoints_xy), np.array(result.point_index),
-                                                        remaining))
+        checked = self._resume_plan(self.legs.given_legs(np.array(result.waypoints_xy), np.array(result.point_index),
+                                                         legs))
         self.events.emit("route_checked", epoch=plan.epoch, **self._checked(result))
         if await self.mission.activate(checked) and self.plan is checked:
             await self.mission.resume_auto(1)

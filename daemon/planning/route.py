@@ -19,8 +19,8 @@ from pathguard.planning.obstacles import DetourGraph, Obstacle, as_obstacles
 from pathguard.planning.problem import check_index, distance_matrix, make_problem, validate_points
 from pathguard.planning.sga import PRESETS, SgaParams, deadline_stop, run_sga
 
-Algorithm = Literal["sga", "nn", "random"]
-ALGORITHMS: tuple[str, ...] = ("sga", "nn", "random")
+Algorithm = Literal["sga", "nn", "random", "given"]
+ALGORITHMS: tuple[str, ...] = ("sga", "nn", "random", "given")
 Cancel = Callable[[], bool] | threading.Event | multiprocessing.synchronize.Event
 ObstacleLike = Obstacle | tuple[float, float, float]
 
@@ -90,6 +90,8 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     ``closed=True``: a tour from ``start`` over every point and back (Eq. 1 of the paper).
     ``closed=False``: an open path from ``start``; with ``end`` given, it finishes at ``end``
     (the in-flight replan: current position -> remaining TPs -> Home).
+    ``algorithm="given"``: the points in the order given, ``start`` first (and ``end`` last), round
+    the obstacles: a route already chosen, for its detours and a flight check.
     ``params``: an SgaParams or a preset name ("default", "paper") for ``algorithm="sga"``.
     ``deadline_s`` bounds the wall time (the best route so far is returned, always valid);
     ``cancel`` (callable, threading.Event or multiprocessing.Event) is polled at least every
@@ -112,6 +114,8 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     generations = 0
     if algorithm == "nn":  # no generator: numpy.random's first use costs ~8 ms, and NN runs on the event loop
         order = nn_order(cost, problem.start, problem.end)
+    elif algorithm == "given":
+        order = _given_order(len(xy), problem.start, problem.end)
     elif algorithm == "random":
         order = random_order(len(xy), problem.start, problem.end, np.random.default_rng(seed))
     else:
@@ -135,6 +139,12 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
                                  obstacles=0 if graph is None else len(graph.obstacles))
     return PlannedRoute(order, waypoints, index, length, ms, algorithm, seed_length, initial_length, generations,
                         polyline_order, moves)
+
+
+def _given_order(n: int, start: int, end: int | None) -> list[int]:
+    if start != 0 or end not in (None, n - 1):
+        raise ValueError(f"a given order starts at point 0 and ends at point {n - 1}: found start {start}, end {end}")
+    return list(range(n))
 
 
 def _fly_search(xy: np.ndarray, order: list[int], closed: bool, flown: FlownSearch,

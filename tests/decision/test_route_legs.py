@@ -12,6 +12,7 @@ from pathguard.configuration import Config
 from pathguard.decision.obstacle_map import ObstacleMap
 from pathguard.decision.reroute import Reroute
 from pathguard.decision.route_legs import RouteLegs
+from pathguard.planning import plan_route
 from pathguard.report.events import EventLog
 
 TPS = np.array([[0.0, 400.0], [300.0, 400.0], [300.0, 0.0]])
@@ -64,3 +65,24 @@ def test_nearest_neighbour_on_flies_the_committed_tp_first() -> None:
     route = legs.nn_on(rr, [0, 1, 2], legs.detour(rr, [0, 1, 2]))
     assert ["temp", "tp", "tp", "tp"] == [leg.role for leg in route]
     assert [2, 1, 0] == [leg.tp for leg in route if leg.role == "tp"]
+
+
+def test_a_given_route_comes_back_as_its_own_legs_with_the_detours_added_between() -> None:
+    """The flight check of a resume route keeps its legs (temporary TPs, detours, TPs, in order) and
+    only adds the points the planner put between them."""
+    from pathguard.decision.active_route import Leg
+
+    legs, _ = with_obstacles((150.0, 400.0, 10.0))
+    given = [Leg("temp", (-40.0, 420.0)), Leg("tp", (0.0, 400.0), 0), Leg("tp", (300.0, 400.0), 1),
+             Leg("detour", (320.0, 200.0)), Leg("tp", (300.0, 0.0), 2)]
+    pos = np.array([-60.0, 380.0])
+    points = legs.given_points(pos, given)
+    assert points.tolist() == [pos.tolist(), *[list(leg.xy) for leg in given], [0.0, 0.0]]
+    route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="given",
+                       obstacles=legs.circles(points))
+    back = legs.given_legs(route.waypoints_xy, route.point_index, given)
+    assert [leg for leg in back if leg.role != "detour" or leg in given] == given
+    added = [leg for leg in back if leg not in given]
+    assert added and all("detour" == leg.role for leg in added)  # round the obstacle between TP1 and TP2
+    assert back.index(given[1]) < back.index(added[0]) < back.index(given[2])
+    assert clearance(np.vstack([pos, [leg.xy for leg in back], [0.0, 0.0]]), 150.0, 400.0) >= 10.0

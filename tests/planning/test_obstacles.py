@@ -102,3 +102,19 @@ def test_the_corner_graph_is_shared_between_plans_over_the_same_obstacles_and_ca
         graph.corner_dist[0, 0] = 1.0
     _corner_graph.cache_clear()
     np.testing.assert_array_equal(first.waypoints_xy, plan_route(xy, algorithm="nn", obstacles=obstacles).waypoints_xy)
+
+
+def test_a_given_route_keeps_its_order_and_goes_round_obstacles():
+    """``algorithm="given"`` (a resume route checked for its flight) flies the points as listed,
+    start first and end last, and still goes round every obstacle; nearest neighbour would not keep it."""
+    xy, obstacles = scene(3, n=12)
+    end = len(xy) - 1
+    given = plan_route(xy, start=0, end=end, closed=False, algorithm="given", obstacles=obstacles)
+    nn = plan_route(xy, start=0, end=end, closed=False, algorithm="nn", obstacles=obstacles)
+    assert given.order == list(range(len(xy))) != nn.order
+    assert [int(i) for i in given.point_index if i >= 0] == given.order
+    assert min_clearance(given.waypoints_xy, obstacles) >= 0.0
+    assert (given.point_index < 0).any()  # the scene's obstacles lie across some of the given legs
+    for start, end_ in ((1, end), (0, end - 1)):
+        with pytest.raises(ValueError, match="given order"):
+            plan_route(xy, start=start, end=end_, closed=False, algorithm="given")

@@ -203,3 +203,29 @@ async def test_a_job_with_a_flight_check_answers_the_route_with_guide_points_tha
         return float(np.hypot(*pred.track_xy.T).min() - mast[2])
 
     assert clearance(plain.waypoints_xy) < 0.0 < 12.0 < clearance(checked.waypoints_xy)
+
+
+async def test_a_given_route_with_a_flight_check_keeps_its_order():
+    """A resume route (``algorithm="given"``) is checked as it is: the hairpin beside the mast gets its
+    guide points, and the points after it stay in the order given, where nearest neighbour reorders them."""
+    import math
+
+    from pathguard.planning.flown import FlyingModel, predict_flown
+    from pathguard.planning.flyable import RouteCheck
+
+    mast, start = (0.0, 0.0, 12.0), (-40.0, -80.0)
+    points = [(19.2, -24.3), (-320.0, 350.0), (-300.0, 330.0), (-620.0, 678.0)]  # the far point first
+    heading = math.atan2(points[0][1] - start[1], points[0][0] - start[0])
+    plane = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    check = RouteCheck(plane, 15.0, 15.0, start_xy=start, start_heading_rad=heading, budget_s=2.0)
+    keep_out = [(0.0, 0.0, math.hypot(*points[0]) - 1.0)]
+    job = {"points": points, "start": 0, "end": 3, "obstacles": keep_out, "check": check, "bodies": [mast]}
+    async with PlannerWorker(margin_s=0.3) as worker:
+        nn = await worker.plan(PlanJob(epoch=1, algorithm="nn", **job))
+        given = await worker.plan(PlanJob(epoch=2, algorithm="given", **job))
+    assert nn.ok and nn.order == [0, 2, 1, 3]
+    assert given.ok and given.order == [0, 1, 2, 3] and given.guides >= 1 and not given.conflict
+    assert [i for i in given.point_index if i >= 0] == [0, 1, 2, 3]
+    pred = predict_flown(np.vstack([start, given.waypoints_xy]), 15.0, plane, start_heading_rad=heading, dt_s=0.05,
+                         track_every_s=0.05)
+    assert float(np.hypot(*pred.track_xy.T).min() - mast[2]) > 12.0
