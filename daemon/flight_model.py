@@ -37,6 +37,9 @@ SITL_WARMER_K = 17.0
 AIRFRAME_CLIMB = ((10.0, 2.2), (27.0, 8.0))
 FAST_FROM_M_S, FAST_AT_M_S = 22.0, 30.0  # equivalent airspeed: TURN_EFFICIENCY up to the one, _FAST from the other
 DEAD_ASTERN = 1e-9  # |sin| of the angle off astern within which a target counts as dead astern
+SIN_45 = math.sqrt(0.5)  # AP_L1_Control: the capture angle's and the fly-back cone's limit
+INDECISION_RAD = 0.9 * math.pi
+NAV_TICK_S = 0.1  # ArduPlane's navigate task (L1, waypoint verify) runs at 10 Hz: one waypoint taken a tick
 
 
 @dataclass
@@ -206,22 +209,50 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
     return math.atan(accel / G_M_S2)
 
 
-def track_carrot(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float],
-                 l1_m: float) -> tuple[float, float]:
-    """Point L1 ahead along the line a→b from the projection of ``pos`` (b if near its end)."""
-    ab = (b[0] - a[0], b[1] - a[1])
-    length = math.hypot(*ab)
-    if length < 1e-6:
-        return b
-    ux, uy = ab[0] / length, ab[1] / length
-    ap = (pos[0] - a[0], pos[1] - a[1])
-    along = ap[0] * ux + ap[1] * uy
-    xtrack = -ap[0] * uy + ap[1] * ux
-    ahead = math.sqrt(max(l1_m * l1_m - xtrack * xtrack, 0.0))
-    s = along + ahead
-    if s >= length:
-        return b
-    return (a[0] + ux * s, a[1] + uy * s)
+def l1_waypoint_bank(state: AircraftState, a: tuple[float, float], b: tuple[float, float], l1_m: float,
+                     damping: float = 0.75, last_nu: float = 0.0) -> tuple[float, float]:
+    """AP_L1_Control::update_waypoint on the line a→b: the bank for a = 4ζ²·V²/L1·sin(Nu), and Nu (for
+    the next call's ``last_nu``). Nu is the velocity's angle to the line plus the capture angle
+    asin(crosstrack/L1), held to 45 degrees; farther than L1 behind a, inside 45 degrees of the line
+    run back, it flies to a; more than 3 s of groundspeed past b, to b."""
+    ve, vn = state.ve_m_s, state.vn_m_s
+    v = math.hypot(ve, vn)
+    if v < 0.1:
+        ve, vn, v = 0.1 * math.sin(state.heading_rad), 0.1 * math.cos(state.heading_rad), 0.1
+    pe, pn = state.e_m, state.n_m
+    ue, un = b[0] - a[0], b[1] - a[1]
+    length = math.hypot(ue, un)
+    if length < 1e-6:  # no line: straight at b
+        ue, un = b[0] - pe, b[1] - pn
+        length = math.hypot(ue, un)
+        if length < 1e-6:
+            return 0.0, 0.0
+    ue, un = ue / length, un / length
+    ae, an = pe - a[0], pn - a[1]
+    from_a = math.hypot(ae, an)
+    along = ae * ue + an * un
+    if from_a > l1_m and along / max(from_a, 1.0) < -SIN_45:
+        nu = _angle_to(ve, vn, -ae / from_a, -an / from_a, v)
+    elif along > length + 3.0 * v:
+        be, bn = pe - b[0], pn - b[1]
+        from_b = max(math.hypot(be, bn), 1e-9)
+        nu = _angle_to(ve, vn, -be / from_b, -bn / from_b, v)
+    else:
+        crosstrack = an * ue - ae * un  # positive left of the line: a turn right closes it
+        nu = _angle_to(ve, vn, ue, un, v) + math.asin(max(-SIN_45, min(SIN_45, crosstrack / max(l1_m, 0.1))))
+    if abs(nu) > INDECISION_RAD and abs(last_nu) > INDECISION_RAD and nu * last_nu < 0.0:
+        nu = last_nu  # AP_L1_Control::_prevent_indecision: the side chosen while turning away is kept
+    accel = 4.0 * damping * damping * v * v / l1_m * math.sin(max(-math.pi / 2, min(math.pi / 2, nu)))
+    return math.atan(accel / G_M_S2), nu
+
+
+def _angle_to(ve: float, vn: float, ue: float, un: float, v: float) -> float:
+    """Signed angle from the velocity (ve, vn) to the unit direction (ue, un), positive clockwise (turn
+    right); dead astern counts as right, as AP_L1_Control's atan2(+0, -1) does."""
+    cross, dot = ve * un - vn * ue, ve * ue + vn * un
+    if dot < 0.0 and abs(cross) <= DEAD_ASTERN * v:
+        return math.pi
+    return -math.atan2(cross, dot)
 
 
 def loiter_carrot(pos: tuple[float, float], center: tuple[float, float], radius_m: float,
@@ -235,6 +266,12 @@ def loiter_carrot(pos: tuple[float, float], center: tuple[float, float], radius_
     step_rad = min(l1_m / max(radius_m, 1.0), math.pi / 2)
     ahead = angle + (step_rad if clockwise else -step_rad)
     return (center[0] + radius_m * math.sin(ahead), center[1] + radius_m * math.cos(ahead))
+
+
+def leg_start(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:
+    """Where the leg to b is tracked from (Plane::set_next_WP): a, unless the aircraft is already past b's
+    finish line, as a sharp corner's overshoot leaves it: then where it is (else b would be taken at once)."""
+    return pos if passed_finish_line(pos, a, b) else a
 
 
 def passed_finish_line(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> bool:

@@ -92,6 +92,8 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
     max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100
     prev, target = (float(wp[0, 0]), float(wp[0, 1])), 1
+    prev = fm.leg_start(x0, prev, (float(wp[1, 0]), float(wp[1, 1])))
+    nu, due = 0.0, 0.0
     length = 0.0
     taken = np.full(len(wp), np.nan)
     taken[0] = 0.0
@@ -106,7 +108,7 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         goal = (float(wp[target, 0]), float(wp[target, 1]))
         pos = (st.e_m, st.n_m)
         l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
-        bank = fm.bank_to_carrot(st, fm.track_carrot(pos, prev, goal, l1), l1, model.navl1_damping)
+        bank, nu = fm.l1_waypoint_bank(st, prev, goal, l1, model.navl1_damping, nu)
         fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=v), limits, wind_en, dt_s,
                 model.tas_ratio)
         length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
@@ -114,12 +116,20 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
         if steps % every == 0:
             track.append((st.e_m, st.n_m))
         here = (st.e_m, st.n_m)
-        inside = math.hypot(goal[0] - here[0], goal[1] - here[1]) <= accept[target]
-        if inside or fm.passed_finish_line(here, prev, goal):
+        due += dt_s
+        while due >= fm.NAV_TICK_S - 1e-9 and target < len(wp):  # ArduPlane verifies a waypoint a tick
+            due -= fm.NAV_TICK_S
+            goal = (float(wp[target, 0]), float(wp[target, 1]))
+            inside = math.hypot(goal[0] - here[0], goal[1] - here[1]) <= accept[target]
+            if not (inside or fm.passed_finish_line(here, prev, goal)):
+                due %= fm.NAV_TICK_S  # no move between this step's ticks: none takes it
+                break
             taken[target] = length
             reached[target] = inside
             poses[target] = (*here, math.pi / 2 - st.heading_rad)
             prev, target = goal, target + 1
+            if target < len(wp):
+                prev = fm.leg_start(here, prev, (float(wp[target, 0]), float(wp[target, 1])))
     track.append((st.e_m, st.n_m))
     return FlownPrediction(length, steps * dt_s, np.array(track), taken, reached, poses)
 

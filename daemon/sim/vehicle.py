@@ -79,6 +79,7 @@ class NavTarget:
     # AP_L1_Control::update_waypoint), as ArduPlane flies the first waypoint after a takeoff, a mode
     # change or a MISSION_SET_CURRENT; True: along the leg from prev_en.
     crosstrack: bool = True
+    last_nu: float = 0.0  # AP_L1_Control's _last_Nu on this leg
 
 
 class RcInput:
@@ -165,6 +166,7 @@ class Vehicle:
         self.airspeed_target_m_s = params["AIRSPEED_CRUISE"]
         self.events: list[tuple] = []
         self.time_s = 0.0
+        self._nav_due_s = 0.0  # toward the next 10 Hz navigate tick
         self._wall = 0.0
 
     # -- public control ------------------------------------------------------------------------
@@ -284,8 +286,11 @@ class Vehicle:
         wind = self.wind.step(dt)
         flight.step(self.state, demand, self._limits(), wind if not self.state.on_ground else (0.0, 0.0), dt,
                     flight.eas2tas(self.frame.alt_m + self.state.u_m, flight.SITL_WARMER_K))
-        if self.mode == Mode.AUTO and self.armed:
-            self._verify(dt)
+        self._nav_due_s += dt
+        if self._nav_due_s >= flight.NAV_TICK_S - 1e-9:  # Plane::navigate's rate: one waypoint verified a tick
+            self._nav_due_s %= flight.NAV_TICK_S
+            if self.mode == Mode.AUTO and self.armed:
+                self._verify(flight.NAV_TICK_S)
 
     def _limits(self) -> Limits:
         p = self.params
@@ -381,8 +386,8 @@ class Vehicle:
             pitch_max = math.radians(p["PTCH_LIM_MAX_DEG"])
             return 0.0, min(self.takeoff_climb_m_s, st.airspeed_m_s * math.sin(pitch_max))
         if target.kind in ("wp", "land"):
-            carrot = flight.track_carrot(pos, target.prev_en if target.crosstrack else pos, target.target_en, l1)
-            bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
+            bank, target.last_nu = flight.l1_waypoint_bank(st, target.prev_en if target.crosstrack else pos,
+                                                           target.target_en, l1, p["NAVL1_DAMPING"], target.last_nu)
         elif target.kind == "loiter":
             carrot = flight.loiter_carrot(pos, target.target_en, target.radius_m, target.clockwise, l1)
             bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
@@ -464,6 +469,7 @@ class Vehicle:
             crosstrack, self.next_wp_crosstrack = self.next_wp_crosstrack, True
             if not crosstrack:
                 prev = (self.state.e_m, self.state.n_m)
+            prev = flight.leg_start((self.state.e_m, self.state.n_m), prev, en)
             self.nav = NavTarget("wp", en, prev, alt, accept_m=accept, seq=seq, command=item.command,
                                  crosstrack=crosstrack)
         elif item.command == NAV_RETURN_TO_LAUNCH:
@@ -473,6 +479,7 @@ class Vehicle:
                                  p["WP_LOITER_RAD"] >= 0, seq=seq, command=item.command)
             self.set_mode(Mode.RTL, "mission")
         elif item.command == NAV_LAND:
+            prev = flight.leg_start((self.state.e_m, self.state.n_m), prev, en)
             self.nav = NavTarget("land", en, prev, 0.0, seq=seq, command=item.command)
         else:
             self.nav = NavTarget("loiter", en, prev, alt, radius, clockwise, seq=seq,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -10,7 +11,7 @@ import pytest
 
 from pathguard.aircraft import turn_radius_m
 from pathguard.cli import main
-from pathguard.flight_model import AircraftState, Wind
+from pathguard.flight_model import SITL_WARMER_K, AircraftState, Wind, eas2tas
 from pathguard.geodesy import LocalFrame
 from pathguard.planning.flown import FlyingModel, predict_flown, predicted_m
 from pathguard.sim.autopilot import DEFAULT_HOME
@@ -78,7 +79,9 @@ def test_the_prediction_is_what_the_simulated_autopilot_flies():
         v.events.clear()
         if len(wp) in taken:
             break
-    predicted = predict_flown(wp, ACCEPT_M, SITL_PLANE)
+    # in the simulator's air: SITL's, warmer than the ISA the planner assumes
+    air = dataclasses.replace(SITL_PLANE, tas_ratio=eas2tas(frame.alt_m + 50.0, SITL_WARMER_K))
+    predicted = predict_flown(wp, ACCEPT_M, air)
     flown_between = taken[len(wp)] - taken[2]  # items 2 .. n: from the first TP taken to the last
     expected = predicted_m(predicted, 1, len(wp) - 1)
     assert expected > 1.15 * float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())  # hairpins: loops flown
@@ -113,3 +116,13 @@ def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys)
     paper, fast_sga = results["paper"]["algorithms"]["sga"], results["fast"]["algorithms"]["sga"]
     assert paper["order"] == fast_sga["order"]
     assert fast_sga["predicted_flown_m"] > paper["predicted_flown_m"]
+
+
+def test_a_waypoint_behind_the_one_just_passed_is_still_flown_to():
+    """Passing (0, 100) by its finish line 70 m to the side leaves the aircraft past the finish line of
+    the leg on to (40, 100): ArduPlane tracks that leg from where the aircraft is, so the point is
+    flown back to, where taking it at once would skip it."""
+    pred = predict_flown(np.array([[0.0, 0.0], [0.0, 100.0], [40.0, 100.0], [40.0, 600.0]]), 15.0,
+                         FlyingModel(10.0, 45.0, 15.0, 0.75), start_xy=(80.0, 85.0), start_heading_rad=math.pi / 2)
+    assert not pred.reached[1]  # passed, far to the side
+    assert pred.taken_m[2] - pred.taken_m[1] > 30.0

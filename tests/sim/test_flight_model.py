@@ -117,9 +117,10 @@ def test_l1_guidance_converges_onto_the_track():
     """Starting 50 m off a north-going track, L1 guidance brings the plane within 1 m of it."""
     st = airborne()
     st.e_m = 50.0
+    nu = 0.0
     for _ in range(6000):
-        carrot = flight.track_carrot((st.e_m, st.n_m), (0.0, 0.0), (0.0, 10000.0), 40.0)
-        flight.step(st, Demand(flight.bank_to_carrot(st, carrot, 40.0), 0.0, 10.0), LIMITS, (0.0, 0.0), 0.02)
+        bank, nu = flight.l1_waypoint_bank(st, (0.0, 0.0), (0.0, 10000.0), 40.0, 0.75, nu)
+        flight.step(st, Demand(bank, 0.0, 10.0), LIMITS, (0.0, 0.0), 0.02)
     assert 0.0 == round(st.e_m)
 
 
@@ -189,3 +190,35 @@ def test_the_turn_is_wider_at_the_speed_a_takeoff_ends_at_and_a_bank_slows_the_a
         slowed[bank] = 28.0 - st.airspeed_m_s
     assert slowed[0.0] == pytest.approx(flight.AIRSPEED_DECEL_M_S2 * 0.1)
     assert slowed[45.0] == pytest.approx(slowed[0.0] * 2.0, rel=0.01)
+
+
+def test_far_off_the_track_l1_closes_it_at_45_degrees():
+    """AP_L1_Control holds the capture angle asin(crosstrack / L1) to 45 degrees: 300 m east of a north
+    track, the plane heads for it at 45 degrees (not straight across), then settles on it."""
+    st = airborne()
+    st.e_m, st.vn_m_s = 300.0, 10.0
+    nu, courses = 0.0, []
+    for k in range(6000):
+        bank, nu = flight.l1_waypoint_bank(st, (0.0, 0.0), (0.0, 10000.0), 40.0, 0.75, nu)
+        flight.step(st, Demand(bank, 0.0, 10.0), LIMITS, (0.0, 0.0), 0.02)
+        if k > 500 and st.e_m > 60.0:
+            courses.append(math.degrees(math.atan2(st.ve_m_s, st.vn_m_s)))
+    assert courses and -47.0 < float(np.median(courses)) < -43.0
+    assert 0.0 == round(st.e_m)
+
+
+def test_far_behind_the_first_waypoint_l1_flies_back_to_it():
+    """Farther than L1 behind a (inside 45 degrees of the line run back), the plane turns for a itself."""
+    st = airborne()
+    st.e_m, st.n_m, st.vn_m_s = -100.0, -200.0, 10.0
+    _, nu = flight.l1_waypoint_bank(st, (0.0, 0.0), (0.0, 1000.0), 40.0)
+    assert nu == pytest.approx(math.atan2(100.0, 200.0), abs=1e-6)  # the bearing to a, right of the nose
+    st.n_m = -20.0  # within L1 of a: the line itself, closed at the 45-degree limit
+    _, nu = flight.l1_waypoint_bank(st, (0.0, 0.0), (0.0, 1000.0), 40.0)
+    assert nu == pytest.approx(math.pi / 4, abs=1e-6)
+
+
+def test_a_leg_whose_finish_line_is_behind_starts_where_the_aircraft_is():
+    """Plane::set_next_WP: already past the next waypoint's finish line, the leg is tracked from here."""
+    assert flight.leg_start((0.0, 85.0), (0.0, 100.0), (5.0, 90.0)) == (0.0, 85.0)
+    assert flight.leg_start((0.0, 85.0), (0.0, 100.0), (5.0, 190.0)) == (0.0, 100.0)
