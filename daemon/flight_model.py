@@ -194,19 +194,11 @@ def bank_to_carrot(state: AircraftState, carrot_en: tuple[float, float], l1_m: f
     if v < 0.5:
         ve, vn, v = math.sin(state.heading_rad), math.cos(state.heading_rad), 1.0
     de, dn = carrot_en[0] - state.e_m, carrot_en[1] - state.n_m
-    if math.hypot(de, dn) < 1e-6:
+    d = math.hypot(de, dn)
+    if d < 1e-6:
         return 0.0
-    # Signed angle from the velocity to the carrot, positive clockwise (turn right).
-    cross, dot = ve * dn - vn * de, ve * de + vn * dn
-    if dot < 0.0 and abs(cross) <= DEAD_ASTERN * v * math.hypot(de, dn):
-        # Dead astern, as the turn back over Home after a straight takeoff is: rounding would pick the side.
-        # Right, as AP_L1_Control's atan2(+0, -1) does and as SITL's plane turned in 9 of 12 such flights.
-        eta = math.pi / 2
-    else:
-        eta = math.atan2(cross, dot) * -1.0
-    eta = max(-math.pi / 2, min(math.pi / 2, eta))
-    accel = 4.0 * damping * damping * v * v / l1_m * math.sin(eta)
-    return math.atan(accel / G_M_S2)
+    eta = max(-math.pi / 2, min(math.pi / 2, _angle_to(ve, vn, de / d, dn / d, v)))
+    return math.atan(4.0 * damping * damping * v * v / l1_m * math.sin(eta) / G_M_S2)
 
 
 def l1_waypoint_bank(state: AircraftState, a: tuple[float, float], b: tuple[float, float], l1_m: float,
@@ -248,7 +240,8 @@ def l1_waypoint_bank(state: AircraftState, a: tuple[float, float], b: tuple[floa
 
 def _angle_to(ve: float, vn: float, ue: float, un: float, v: float) -> float:
     """Signed angle from the velocity (ve, vn) to the unit direction (ue, un), positive clockwise (turn
-    right); dead astern counts as right, as AP_L1_Control's atan2(+0, -1) does."""
+    right). Dead astern, as the turn back over Home after a straight takeoff is, rounding would pick
+    the side: right, as AP_L1_Control's atan2(+0, -1) does and as SITL's plane turned in 9 of 12 such flights."""
     cross, dot = ve * un - vn * ue, ve * ue + vn * un
     if dot < 0.0 and abs(cross) <= DEAD_ASTERN * v:
         return math.pi
