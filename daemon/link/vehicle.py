@@ -49,6 +49,8 @@ OVERRIDE_RATE_HZ = 20.0
 OVERRIDE_MAX_S = 5.0  # an accepted override also refreshes ArduPilot's GCS-seen clock: keep it short
 RELEASE_REPEATS = 3  # release frames are not acknowledged: send a few
 MAVSDK_DESTROY_TIMEOUT_S = 5.0
+READ_BACK_TRIES = 2  # the pipelined read-back asks again once for what did not come, then MAVSDK reads it
+READ_BACK_BATCH = 16  # requests sent at once: a few hundred bytes, within a telemetry radio's buffers
 _REJECTIONS = {MissionRawResult.UNSUPPORTED, MissionRawResult.TOO_MANY_MISSION_ITEMS,
                MissionRawResult.INVALID_ARGUMENT, MissionRawResult.INVALID_SEQUENCE,
                MissionRawResult.DENIED, MissionRawResult.CURRENT_INVALID, MissionRawResult.PROTOCOL_ERROR,
@@ -127,6 +129,9 @@ class Vehicle:
         self.rcmap = RcMap()
         self.aircraft = Aircraft()  # read from the autopilot by read_aircraft()
         self.last_verified_mission: tuple[MissionItem, ...] | None = None
+        self._read_back_got: dict[Any, Any] | None = None  # what the pipelined read-back has received
+        self._read_back_want: set[Any] = set()
+        self._read_back_done: asyncio.Event | None = None
         self.mission_on_vehicle_verified = False
         self.commanded_mode: int | None = None  # the last mode set_mode() asked for
         self.statustexts: list[tuple[int, str]] = []
@@ -373,6 +378,8 @@ class Vehicle:
         w.on("MISSION_REQUEST", self._on_mission_request)
         w.on("MISSION_REQUEST_INT", self._on_mission_request)
         w.on("MISSION_ACK", self._on_mission_ack)
+        w.on("MISSION_ITEM_INT", self._on_read_back)
+        w.on("MISSION_COUNT", self._on_read_back)
         w.on("STATUSTEXT", self._on_statustext)
         w.on("AUTOPILOT_VERSION", self._on_autopilot_version)
         w.on("PARAM_VALUE", self._on_param_value)
@@ -433,6 +440,14 @@ class Vehicle:
         if (self._from_autopilot(msg) and msg.target_system == self.cfg.system_id
                 and msg.type != mavlink.MAV_MISSION_ACCEPTED):
             self._mission_nack = msg.type
+
+    def _on_read_back(self, msg: Any) -> None:
+        got = self._read_back_got
+        if got is not None and self._from_autopilot(msg) and msg.target_system == self.cfg.system_id \
+                and getattr(msg, "mission_type", 0) == 0:
+            got["count" if msg.get_type() == "MISSION_COUNT" else msg.seq] = msg
+            if self._read_back_done is not None and got.keys() >= self._read_back_want:
+                self._read_back_done.set()
 
     def _on_statustext(self, msg: Any) -> None:
         if self._from_autopilot(msg):
@@ -1027,6 +1042,47 @@ class Vehicle:
             raise LinkError(f"download_mission(): {result[0].name}")
         return list(result[1])
 
+    async def _read_back(self, count: int) -> list[MissionItem]:
+        """The ``count`` items just uploaded, read back READ_BACK_BATCH requests at a time (and a
+        MISSION_REQUEST_LIST for the count), each batch sent at once: ArduPilot answers every
+        MISSION_REQUEST_INT by itself in the 50 Hz loop it arrives in
+        (MissionItemProtocol::handle_mission_request_int), where MAVSDK's download asks one item a loop.
+        What has not come after a few round trips is asked again once; then MAVSDK's own download
+        reads the mission."""
+        if self._wire is None or self._loop is None:
+            return await self._download()
+        sysid = self._wire.autopilot_system_id or 1
+        got: dict[Any, Any] = {}
+        self._read_back_got = got
+        try:
+            for first in range(0, count, READ_BACK_BATCH):
+                want = {*range(first, min(count, first + READ_BACK_BATCH))} | ({"count"} if first == 0 else set())
+                if not await self._read_back_batch(sysid, want, got):
+                    log.info("mission_read_back_fallback", items=count, missing=len(want - got.keys()))
+                    return await self._download()
+        finally:
+            self._read_back_got, self._read_back_done = None, None
+        if got["count"].count != count:
+            return await self._download()  # not what was sent: the whole mission is read, and compared
+        return [MissionItem(m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
+                            m.param4, m.x, m.y, m.z, 0) for m in (got[k] for k in range(count))]
+
+    async def _read_back_batch(self, sysid: int, want: set[Any], got: dict[Any, Any]) -> bool:
+        assert self._wire is not None
+        wait_s = max(0.3, 6.0 * self.rtt_s + len(want) * 150.0 / self.endpoint.bytes_per_s)
+        for _ in range(READ_BACK_TRIES):
+            missing = want - got.keys()
+            if not missing:
+                return True
+            self._read_back_want, self._read_back_done = want, asyncio.Event()
+            if "count" in missing:
+                self._wire.send(mavlink.MAVLink_mission_request_list_message(sysid, 1, 0))
+            for seq in sorted(m for m in missing if m != "count"):
+                self._wire.send(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, 0))
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._read_back_done.wait(), wait_s)
+        return not (want - got.keys())
+
     async def verify_mission(self) -> list[Mismatch]:
         """Download and compare with the last verified mission: [] when the vehicle still holds it."""
         if self.last_verified_mission is None:
@@ -1102,7 +1158,7 @@ class Vehicle:
             if res == MissionRawResult.SUCCESS:
                 t1 = time.monotonic()
                 try:
-                    got = await self._download()
+                    got = await self._read_back(len(want))
                 except LinkError as exc:
                     last = UploadResult(False, "failed", len(want), attempt, upload_ms, 0.0, error=str(exc))
                 else:

@@ -33,7 +33,7 @@ ByteTap = Callable[[bytes, bool], None]  # (frame bytes, incoming)
 # Parsed on the reader thread and handed to the event loop; everything else only feeds MAVSDK.
 _DISPATCHED = frozenset({
     "HEARTBEAT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "MISSION_ACK", "MISSION_REQUEST",
-    "MISSION_REQUEST_INT", "MISSION_COUNT", "STATUSTEXT", "COMMAND_ACK", "AUTOPILOT_VERSION",
+    "MISSION_REQUEST_INT", "MISSION_COUNT", "MISSION_ITEM_INT", "STATUSTEXT", "COMMAND_ACK", "AUTOPILOT_VERSION",
     "GLOBAL_POSITION_INT", "PARAM_VALUE",
 })
 

@@ -75,6 +75,18 @@ async def test_upload_and_verify(rig: Rig, waypoints: int) -> None:
         assert [(it.x, it.y) for it in items[1:]] == [(it.x, it.y) for it in stored[1:]]
 
 
+async def test_the_read_back_after_an_upload_asks_for_the_items_at_once(rig: Rig) -> None:
+    """ArduPlane answers one mission-protocol message a loop to an upload (and to MAVSDK's download), but
+    every MISSION_REQUEST_INT by itself: the verifying read-back of 40 waypoints, asked 16 at a time,
+    takes a fraction of the upload's time, and still finds every field."""
+    v = rig.vehicle
+    await v.wait_ready()
+    result = await v.upload_mission(route(v, 40))
+    assert (True, "verified") == (result.verified, result.outcome)
+    assert result.verify_ms < result.upload_ms / 3, (result.upload_ms, result.verify_ms)
+    assert not await v.verify_mission()  # MAVSDK's own download agrees
+
+
 async def test_newer_upload_supersedes_one_in_flight(sim_rig: Rig) -> None:
     """An upload still in flight is cancelled by a newer one, which is the one verified and kept."""
     v, sim = sim_rig.vehicle, sim_rig.sim

@@ -66,8 +66,8 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
 async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path):
     """survey100 with SITL's own plane (22 m/s, L1 turns of ~35 m): the tour planned before takeoff is moved
     where ArduPlane's flight of the SGA's polyline tour would loop, and SITL flies it shorter than that
-    polyline tour is predicted to fly (SITL flies the polyline tour 1.7 % over its prediction), within 8 % of
-    what the planner predicted for it (measured: +5.3 %), every TP taken once."""
+    polyline tour is predicted to fly (SITL flies the polyline tour 1.5 % under its prediction), within 5 % of
+    what the planner predicted for it (measured: +1.7 %), every TP taken once."""
     from pathguard.planning import plan_route
     from pathguard.planning.flown import predict_flown, predicted_m
 
@@ -76,7 +76,7 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
     predicted = summary["predicted"]
-    assert abs(predicted["difference_pct"]) <= 8.0
+    assert abs(predicted["difference_pct"]) <= 5.0
     # The SGA's polyline tour (either way round), flown by the same prediction from its first TP to its last.
     tps = h.daemon.decision.tps_xy
     xy = np.vstack([np.zeros((1, 2)), tps])
