@@ -46,7 +46,9 @@ def plan_to_state(plan: RoutePlan | None) -> dict[str, Any] | None:
     if plan is None:
         return None
     return {"epoch": plan.epoch, "source": plan.source,
-            "legs": [[leg.role, round(leg.xy[0], 3), round(leg.xy[1], 3), leg.tp, leg.alt_m] for leg in plan.legs]}
+            # Full precision: a leg rounded to the millimetre can come back a unit of 1e-7 degrees off, and a
+            # restart then no longer knows the mission on board for its own (a detour point's, say).
+            "legs": [[leg.role, float(leg.xy[0]), float(leg.xy[1]), leg.tp, leg.alt_m] for leg in plan.legs]}
 
 
 def plan_from_state(d: dict[str, Any] | None) -> RoutePlan | None:

@@ -6,7 +6,8 @@ import json
 
 import numpy as np
 
-from pathguard.decision.resume import HOME_SHIFT_M, mission_identity, same_mission
+from pathguard.decision.active_route import Leg, RoutePlan
+from pathguard.decision.resume import HOME_SHIFT_M, mission_identity, plan_from_state, plan_to_state, same_mission
 
 TPS = np.array([[120.04, -35.06], [400.0, 210.55], [-80.949, 300.0]])
 LABELS = ["1", "2", "3"]
@@ -33,3 +34,24 @@ def test_a_malformed_or_old_identity_is_not_used():
     for bad in (None, "3f2a9c0d1e2b4a5c", {"labels": LABELS}, {"labels": LABELS, "tps": "x"},
                 {"labels": LABELS, "tps": [[1.0, 2.0, 3.0]]}, {"labels": LABELS, "tps": [[1.0, None]] * 3}):
         assert not same_mission(bad, TPS, LABELS), bad
+
+
+def test_a_persisted_plan_comes_back_as_it_was_uploaded():
+    """A restart knows the mission on board for its own by rebuilding the items from the persisted plan:
+    every leg must come back exactly, or a point computed in flight (the turn point after the takeoff,
+    a detour) lands a unit of 1e-7 degrees off when converted again, and the flight is not adopted."""
+    from pathguard.configuration import MissionConfig
+    from pathguard.geodesy import LocalFrame
+    from pathguard.link.missions import build_mission_items, compare_missions
+
+    rng = np.random.default_rng(5)
+    legs = tuple(Leg(role, (float(x), float(y)), tp) for (x, y), role, tp in zip(
+        rng.uniform(-400.0, 400.0, (40, 2)), ["detour", "temp", "tp"] * 14, [None, None, 0] * 14, strict=False))
+    plan = RoutePlan(3, "nn", legs)
+    back = plan_from_state(json.loads(json.dumps(plan_to_state(plan))))
+    assert back == plan
+    frame = LocalFrame(-35.363261, 149.165230, 584.0)
+    def items(plan_legs):
+        return build_mission_items([leg.xy for leg in plan_legs], MissionConfig(), frame=frame)
+
+    assert not compare_missions(items(legs), items(back.legs))
