@@ -83,7 +83,7 @@ class RouteLegs:
 
     def points_from(self, pos: np.ndarray, remaining: list[int]) -> np.ndarray:
         """Points of a route from ``pos`` over the remaining TPs to Home: ``pos`` first, Home last."""
-        return np.vstack([np.asarray(pos, dtype=float)[None, :], self.tps_xy[remaining], np.zeros((1, 2))])
+        return _to_home(pos, self.tps_xy[remaining])
 
     def path_legs(self, xy: np.ndarray, index: np.ndarray, remaining: list[int]) -> list[Leg]:
         """A route over ``points_from``'s points (its waypoints and their point index) as legs, the
@@ -93,8 +93,7 @@ class RouteLegs:
     @staticmethod
     def given_points(pos: np.ndarray, legs: list[Leg]) -> np.ndarray:
         """Points of the route ``legs`` flown from ``pos``: ``pos`` first, the legs' points, Home last."""
-        return np.vstack([np.asarray(pos, dtype=float)[None, :], np.array([leg.xy for leg in legs]).reshape(-1, 2),
-                          np.zeros((1, 2))])
+        return _to_home(pos, np.array([leg.xy for leg in legs]))
 
     @staticmethod
     def given_legs(xy: np.ndarray, index: np.ndarray, legs: list[Leg]) -> list[Leg]:
@@ -114,3 +113,9 @@ class RouteLegs:
         route = plan_route(points, start=0, end=len(points) - 1, closed=False, algorithm="nn",
                            obstacles=self.circles(points))
         return self.path_legs(route.waypoints_xy, route.point_index, remaining)
+
+
+def _to_home(pos: np.ndarray, via_xy: np.ndarray) -> np.ndarray:
+    """``pos``, the points ``via_xy``, then Home (the origin): the points of a route flown from here."""
+    return np.vstack([np.asarray(pos, dtype=float)[None, :], np.asarray(via_xy, dtype=float).reshape(-1, 2),
+                      np.zeros((1, 2))])

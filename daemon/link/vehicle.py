@@ -16,7 +16,7 @@ import time
 from collections import Counter
 from collections.abc import AsyncIterator, Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mavsdk.component_type import ComponentType
@@ -129,9 +129,7 @@ class Vehicle:
         self.rcmap = RcMap()
         self.aircraft = Aircraft()  # read from the autopilot by read_aircraft()
         self.last_verified_mission: tuple[MissionItem, ...] | None = None
-        self._read_back_got: dict[Any, Any] | None = None  # what the pipelined read-back has received
-        self._read_back_want: set[Any] = set()
-        self._read_back_done: asyncio.Event | None = None
+        self._reading_back: _ReadBack | None = None  # the batched read-back under way
         self.mission_on_vehicle_verified = False
         self.commanded_mode: int | None = None  # the last mode set_mode() asked for
         self.statustexts: list[tuple[int, str]] = []
@@ -442,12 +440,12 @@ class Vehicle:
             self._mission_nack = msg.type
 
     def _on_read_back(self, msg: Any) -> None:
-        got = self._read_back_got
-        if got is not None and self._from_autopilot(msg) and msg.target_system == self.cfg.system_id \
+        rb = self._reading_back
+        if rb is not None and self._from_autopilot(msg) and msg.target_system == self.cfg.system_id \
                 and getattr(msg, "mission_type", 0) == 0:
-            got["count" if msg.get_type() == "MISSION_COUNT" else msg.seq] = msg
-            if self._read_back_done is not None and got.keys() >= self._read_back_want:
-                self._read_back_done.set()
+            rb.got["count" if msg.get_type() == "MISSION_COUNT" else msg.seq] = msg
+            if not rb.missing():
+                rb.done.set()
 
     def _on_statustext(self, msg: Any) -> None:
         if self._from_autopilot(msg):
@@ -1052,36 +1050,35 @@ class Vehicle:
         if self._wire is None or self._loop is None:
             return await self._download()
         sysid = self._wire.autopilot_system_id or 1
-        got: dict[Any, Any] = {}
-        self._read_back_got = got
+        rb = self._reading_back = _ReadBack()
         try:
             for first in range(0, count, READ_BACK_BATCH):
-                want = {*range(first, min(count, first + READ_BACK_BATCH))} | ({"count"} if first == 0 else set())
-                if not await self._read_back_batch(sysid, want, got):
-                    log.info("mission_read_back_fallback", items=count, missing=len(want - got.keys()))
+                rb.want = {*range(first, min(count, first + READ_BACK_BATCH))} | ({"count"} if first == 0 else set())
+                if not await self._read_back_batch(sysid, rb):
+                    log.info("mission_read_back_fallback", items=count, missing=len(rb.missing()))
                     return await self._download()
         finally:
-            self._read_back_got, self._read_back_done = None, None
-        if got["count"].count != count:
+            self._reading_back = None
+        if rb.got["count"].count != count:
             return await self._download()  # not what was sent: the whole mission is read, and compared
         return [MissionItem(m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
-                            m.param4, m.x, m.y, m.z, 0) for m in (got[k] for k in range(count))]
+                            m.param4, m.x, m.y, m.z, 0) for m in (rb.got[k] for k in range(count))]
 
-    async def _read_back_batch(self, sysid: int, want: set[Any], got: dict[Any, Any]) -> bool:
+    async def _read_back_batch(self, sysid: int, rb: _ReadBack) -> bool:
         assert self._wire is not None
-        wait_s = max(0.3, 6.0 * self.rtt_s + len(want) * 150.0 / self.endpoint.bytes_per_s)
+        wait_s = max(0.3, 6.0 * self.rtt_s + len(rb.want) * 150.0 / self.endpoint.bytes_per_s)
         for _ in range(READ_BACK_TRIES):
-            missing = want - got.keys()
+            missing = rb.missing()
             if not missing:
                 return True
-            self._read_back_want, self._read_back_done = want, asyncio.Event()
+            rb.done.clear()
             if "count" in missing:
                 self._wire.send(mavlink.MAVLink_mission_request_list_message(sysid, 1, 0))
             for seq in sorted(m for m in missing if m != "count"):
                 self._wire.send(mavlink.MAVLink_mission_request_int_message(sysid, 1, seq, 0))
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._read_back_done.wait(), wait_s)
-        return not (want - got.keys())
+                await asyncio.wait_for(rb.done.wait(), wait_s)
+        return not rb.missing()
 
     async def verify_mission(self) -> list[Mismatch]:
         """Download and compare with the last verified mission: [] when the vehicle still holds it."""
@@ -1202,6 +1199,18 @@ class Vehicle:
             with contextlib.suppress(LinkError, TimeoutError):
                 await self.set_mode(PlaneMode.LOITER)
         return restored
+
+
+@dataclass
+class _ReadBack:
+    """A batched read-back: the answers so far (by seq, and "count"), the batch awaited, set when it is in."""
+
+    got: dict[Any, Any] = field(default_factory=dict)
+    want: set[Any] = field(default_factory=set)
+    done: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def missing(self) -> set[Any]:
+        return self.want - self.got.keys()
 
 
 _RUNNING_STATES = frozenset({mavlink.MAV_STATE_STANDBY, mavlink.MAV_STATE_ACTIVE, mavlink.MAV_STATE_CRITICAL,

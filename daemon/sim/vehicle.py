@@ -290,7 +290,7 @@ class Vehicle:
         if self._nav_due_s >= flight.NAV_TICK_S - 1e-9:  # Plane::navigate's rate: one waypoint verified a tick
             self._nav_due_s %= flight.NAV_TICK_S
             if self.mode == Mode.AUTO and self.armed:
-                self._verify(flight.NAV_TICK_S)
+                self._verify()
 
     def _limits(self) -> Limits:
         p = self.params
@@ -485,7 +485,7 @@ class Vehicle:
             self.nav = NavTarget("loiter", en, prev, alt, radius, clockwise, seq=seq,
                                  command=item.command, param1=item.param1)
 
-    def _verify(self, dt: float) -> None:
+    def _verify(self) -> None:
         nav, st = self.nav, self.state
         pos = (st.e_m, st.n_m)
         done = False
