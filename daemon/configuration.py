@@ -89,7 +89,7 @@ class SectorConfig:
 
 def _default_sectors() -> dict[str, SectorConfig]:
     return {
-        "head": SectorConfig(0.0, 0.0),
+        "head": SectorConfig(0.0, 0.0, 15.0),  # holds head_fan_deg either side
         "up": SectorConfig(0.0, 45.0),
         "down": SectorConfig(0.0, -45.0),
         "left": SectorConfig(-45.0, 0.0),
@@ -128,6 +128,13 @@ class LidarConfig:
         "a direction with no valid reading for this long is unhealthy", min=1.0))
     sweep_dwell_ms: float = field(default=2.0, metadata=meta(
         "time the motorized pointer dwells on each direction", min=0.1))
+    head_fan_deg: float = field(default=12.0, metadata=meta(
+        "the motorized pointer's head visits alternate between the nose and this far left and right (where an "
+        "obstacle's bulk lies, what stands beside the track); within head's half_width_deg; 0: the nose only",
+        min=0.0, max=45.0))
+    aim_limit_deg: float = field(default=30.0, metadata=meta(
+        "how far the motorized pointer turns its five directions off the nose to aim head along the ground "
+        "track (a crosswind's crab: asin(wind / airspeed)); 0: fixed to the nose", min=0.0, max=60.0))
     world: str = field(default="", metadata=meta(
         "driver = 'sim' against an external autopilot: the scenario file whose obstacles it sees"))
     sectors: dict[str, SectorConfig] = field(default_factory=_default_sectors, metadata=meta(
@@ -140,6 +147,9 @@ class LidarConfig:
             return f"sectors.{extra[0]}", f"unknown sector, expected one of {', '.join(SECTOR_NAMES)}"
         if missing:
             return f"sectors.{missing[0]}", "missing sector (all five are required)"
+        if self.head_fan_deg >= self.sectors["head"].half_width_deg:
+            return "head_fan_deg", (f"{self.head_fan_deg:g} deg falls outside head's window "
+                                    f"(sectors.head.half_width_deg = {self.sectors['head'].half_width_deg:g})")
         return None
 
 

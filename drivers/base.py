@@ -27,6 +27,7 @@ class Reading(NamedTuple):
     elevation_deg: float
     range_m: float | None
     signal: float
+    aim_deg: float = 0.0  # a pointer's turn of its pattern when taken (``PointingSchedule.aim``): azimuth less it bins
 
 
 @dataclass

@@ -251,16 +251,17 @@ class TFminiDriver(SerialDriver):
         events = self._feed(data)
         schedule, put = self.schedule, self._buffer.put
         az, el = self.fixed_direction
+        aim = 0.0
         if schedule is not None:
             d = schedule.at(t)
-            az, el = d.azimuth_deg, d.elevation_deg
+            az, el, aim = d.azimuth_deg, d.elevation_deg, d.aim_deg
         for ev in events:
             if isinstance(ev, CommandReply):
                 fut = self._replies.get(ev.command_id)
                 if fut is not None and not fut.done():
                     fut.set_result(ev.payload)
             elif ev.kind == "range" or ev.kind == "no_return":
-                put(Reading(t, az, el, ev.range_m, float(ev.strength)))
+                put(Reading(t, az, el, ev.range_m, float(ev.strength), aim))
             else:
                 self._errors.error(ev.kind)
 

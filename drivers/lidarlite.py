@@ -203,10 +203,11 @@ class LidarLiteDriver(BufferedDriver):
             return
         range_m = None if cm <= 1 or cm > self.max_range_cm else cm / 100.0
         az, el = self.fixed_direction
+        aim = 0.0
         if self.schedule is not None:
             d = self.schedule.at(t)
-            az, el = d.azimuth_deg, d.elevation_deg
-        loop.call_soon_threadsafe(self._buffer.put, Reading(t, az, el, range_m, 0.0))
+            az, el, aim = d.azimuth_deg, d.elevation_deg, d.aim_deg
+        loop.call_soon_threadsafe(self._buffer.put, Reading(t, az, el, range_m, 0.0, aim))
 
     # -- loop side ---------------------------------------------------------------------
     def _set_connected(self, connected: bool) -> None:

@@ -27,6 +27,12 @@ TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than 
 OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
 
 
+def _open(left: float, right: float) -> str | None:
+    if left == right or abs(left - right) < OPEN_SIDE_M:  # inf == inf: neither meets anything
+        return None
+    return "left" if left > right else "right"
+
+
 def open_side(sweep: Any) -> str | None:
     """The side whose beam meets nothing (or meets it further off, by OPEN_SIDE_M or more): what the
     head saw runs on toward the other side. None: no evidence either way."""
@@ -35,10 +41,19 @@ def open_side(sweep: Any) -> str | None:
         seen = s.valid and not s.ground and s.range_m is not None and math.isfinite(s.range_m)
         return s.range_m if seen else math.inf
 
-    left, right = reach("left"), reach("right")
-    if left == right or abs(left - right) < OPEN_SIDE_M:  # inf == inf: neither beam meets anything
+    return _open(reach("left"), reach("right"))
+
+
+def fan_side(sweep: Any) -> str | None:
+    """The side of the nose where head's fan meets nothing while the other side meets what blocks: the
+    obstacle's bulk lies on that other side. None: the fan has no rays either side, or both meet it."""
+    rays = {r.part: r.range_m for r in sweep["head"].rays}
+    if -1 not in rays or 1 not in rays:
         return None
-    return "left" if left > right else "right"
+    left, right = (math.inf if rays[k] is None else rays[k] for k in (-1, 1))
+    if math.isfinite(left) and math.isfinite(right):
+        return None  # a face across the track: which way is shorter is for the side beams and the route
+    return _open(left, right)
 
 
 class Sightings:
@@ -64,7 +79,10 @@ class Sightings:
             sector = sweep[name]
             if not (sector.blocked and sector.range_m is not None):
                 continue
-            obstacle, _ = self._hit(name, sector.range_m, s, now)
+            obstacle, _ = self._hit(name, self._azimuth(sector), sector.range_m, s, now)
+            for ray in sector.rays:  # the fan's other returns shape it (and may belong to another)
+                if ray.range_m is not None and ray.azimuth_deg != sector.azimuth_deg:
+                    self._hit(name, ray.azimuth_deg, ray.range_m, s, now)
             ids.add(obstacle.id)
             if name == "head":
                 self.head_obstacle = obstacle.id
@@ -89,22 +107,26 @@ class Sightings:
         ArduPilot's AP_OADatabase throttles its feed), blocked or not: a wall passed on the side is
         mapped along its length, and a replan avoids what was seen, not only what was steered for.
         One tick's return alone (a spike) is not mapped."""
-        returns: dict[str, float] = {}
+        returns: dict[tuple[str, int], float] = {}
         if not flying:
             self._returns = returns
             return
         for name in HORIZONTAL_SECTORS:
             sector = sweep[name]
-            if not sector.valid or sector.ground or sector.range_m is None or not math.isfinite(sector.range_m):
+            if not sector.valid:
                 continue
-            returns[name] = sector.range_m
-            before = self._returns.get(name)
-            if before is None or abs(before - sector.range_m) > MAP_PERSIST_M:
-                continue
-            obstacle, new = self._hit(name, sector.range_m, s, now)
-            if new:
-                self._mapped_by[obstacle.id] = name
-                self.events.emit("obstacle_mapped", sector=name, range_m=round(sector.range_m, 2), **obstacle.as_dict())
+            rays = sector.rays or (() if sector.ground else ((0, self._azimuth(sector), sector.range_m),))
+            for part, azimuth, range_m in rays:  # each part of the window held apart: a fan's rays differ
+                if range_m is None or not math.isfinite(range_m):
+                    continue
+                returns[name, part] = range_m
+                before = self._returns.get((name, part))
+                if before is None or abs(before - range_m) > MAP_PERSIST_M:
+                    continue
+                obstacle, new = self._hit(name, azimuth, range_m, s, now)
+                if new:
+                    self._mapped_by[obstacle.id] = name
+                    self.events.emit("obstacle_mapped", sector=name, range_m=round(range_m, 2), **obstacle.as_dict())
         self._returns = returns
 
     def course(self, s: VehicleState, now: float) -> np.ndarray | None:
@@ -135,8 +157,13 @@ class Sightings:
                 return o, along - o.radius_m
         return None
 
-    def _hit(self, name: str, range_m: float, s: VehicleState, now: float) -> tuple[Any, bool]:
-        """Sector ``name``'s return, from the pose in ``s``, into the map: (obstacle, new)."""
-        sc = self.lidar.sectors[name]
-        ray = body_direction_enu(sc.azimuth_deg, sc.elevation_deg, s.roll_deg, s.pitch_deg, s.heading_deg)
+    def _azimuth(self, sector: Any) -> float:
+        """The azimuth the sector's latest return was taken at (its centre, if not told)."""
+        return self.lidar.sectors[sector.name].azimuth_deg if sector.azimuth_deg is None else sector.azimuth_deg
+
+    def _hit(self, name: str, azimuth_deg: float, range_m: float, s: VehicleState, now: float) -> tuple[Any, bool]:
+        """A return of sector ``name`` along body azimuth ``azimuth_deg``, from the pose in ``s``, into the map:
+        (obstacle, new)."""
+        ray = body_direction_enu(azimuth_deg, self.lidar.sectors[name].elevation_deg, s.roll_deg, s.pitch_deg,
+                                 s.heading_deg)
         return self.obstacles.add_hit((s.e_m, s.n_m, s.alt_rel_m), ray, range_m, now)

@@ -54,7 +54,7 @@ from pathguard.decision.resume import (
     visited_before,
 )
 from pathguard.decision.route_legs import RouteLegs
-from pathguard.decision.sightings import Sightings, open_side
+from pathguard.decision.sightings import Sightings, fan_side, open_side
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
@@ -704,7 +704,7 @@ class DecisionTask:
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
         if previous is not None and ids <= previous.obstacles and side in (None, previous.side):
             side = previous.side  # tightening the same turn round the same obstacle: keep its side
-        side = side or open_side(sweep)
+        side = side or fan_side(sweep) or open_side(sweep)
         if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
             toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
             circle = self._barrier_end(obstacle, pos, toward)

@@ -59,6 +59,7 @@ class VehicleState:
     u_m: float = NAN
     heading_deg: float = NAN
     groundspeed_m_s: float = NAN
+    course_deg: float = NAN  # of the ground velocity, clockwise from north (off the heading by a crosswind's crab)
     airspeed_m_s: float = NAN
     throttle_pct: float = NAN  # VFR_HUD's throttle, 0..100
     roll_deg: float = NAN

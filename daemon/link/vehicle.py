@@ -504,6 +504,7 @@ class Vehicle:
             values.update(roll_deg=att.roll_deg, pitch_deg=att.pitch_deg, yaw_deg=att.yaw_deg)
         if vel is not None:
             values["groundspeed_m_s"] = math.hypot(vel.north_m_s, vel.east_m_s)
+            values["course_deg"] = math.degrees(math.atan2(vel.east_m_s, vel.north_m_s)) % 360.0
         # Heading from ATTITUDE's yaw (float radians); VFR_HUD's is whole degrees, 0.5 deg is ~2 m at 200 m.
         if att is not None and math.isfinite(att.yaw_deg):
             values["heading_deg"] = att.yaw_deg % 360.0

@@ -21,15 +21,15 @@ from pathguard.configuration import SECTOR_NAMES, LidarConfig
 from pathguard.drivers.base import DriverStatus, LidarDriver, Reading
 from pathguard.logs import get_logger
 from pathguard.sensing.blocking import Attitude, BlockDebouncer, ground_range_m, is_ground_return
-from pathguard.sensing.sweep import SectorState, SensorHealth, Sweep
+from pathguard.sensing.sweep import Ray, SectorState, SensorHealth, Sweep
 
 AttitudeSource = Callable[[], Attitude | None]
 AirspeedSource = Callable[[], float | None]
 
 
 class _Sector:
-    __slots__ = ("caz", "cel", "cos_off_nose", "debouncer", "ground", "half_width", "last_valid_t",
-                 "name", "range_m")
+    __slots__ = ("azimuth_deg", "caz", "cel", "cos_off_nose", "debouncer", "ground", "half_width", "last_valid_t",
+                 "name", "range_m", "rays")
 
     def __init__(self, name: str, azimuth_deg: float, elevation_deg: float, half_width_deg: float,
                  debounce: int, hysteresis_m: float) -> None:
@@ -38,8 +38,16 @@ class _Sector:
         self.cos_off_nose = max(0.0, math.cos(math.radians(azimuth_deg)) * math.cos(math.radians(elevation_deg)))
         self.debouncer = BlockDebouncer(debounce, hysteresis_m)
         self.range_m: float | None = None
+        self.azimuth_deg: float | None = None  # of the latest reading, body frame
+        self.rays: dict[int, tuple[float, float | None, float]] = {}  # part -> (azimuth, range, t) latest
         self.last_valid_t: float | None = None
         self.ground = False
+
+    def part(self, azimuth_deg: float) -> int:
+        """Which third of the window a direction (aim taken off) falls in: -1 left, 0 centre, 1 right."""
+        off = (azimuth_deg - self.caz + 180.0) % 360.0 - 180.0
+        third = self.half_width / 3.0
+        return -1 if off < -third else (1 if off > third else 0)
 
 
 class SweepReader:
@@ -134,7 +142,7 @@ class SweepReader:
                 return False
             if rng > self.max_range_m:
                 rng = None  # beyond the rated range: nothing seen within range
-        name = self.sector_for(reading.azimuth_deg, reading.elevation_deg)
+        name = self.sector_for(reading.azimuth_deg - reading.aim_deg, reading.elevation_deg)
         if name is None:
             self.unbinned += 1
             return False
@@ -152,6 +160,8 @@ class SweepReader:
         bits_changed = s.debouncer.update(effective, self.threshold_m(name))
         was_valid = s.last_valid_t is not None and reading.t_monotonic - s.last_valid_t <= self.stale_s
         s.range_m = rng
+        s.azimuth_deg = reading.azimuth_deg
+        s.rays[s.part(reading.azimuth_deg - reading.aim_deg)] = (reading.azimuth_deg, effective, reading.t_monotonic)
         s.last_valid_t = reading.t_monotonic
         if bits_changed or not was_valid or self.on_update is not None:
             self._publish(reading.t_monotonic, True)
@@ -186,7 +196,9 @@ class SweepReader:
             valid = age <= stale_s
             if not valid:
                 unhealthy.append(s.name)
-            states[s.name] = SectorState(s.name, s.range_m, age, valid, s.debouncer.blocked, s.ground)
+            rays = tuple(Ray(k, az, r) for k, (az, r, t) in sorted(s.rays.items()) if now - t <= stale_s)
+            states[s.name] = SectorState(s.name, s.range_m, age, valid, s.debouncer.blocked, s.ground, s.azimuth_deg,
+                                         rays)
         st = self.driver_status
         errors = dict(st.errors)
         for kind, n in self.errors.items():

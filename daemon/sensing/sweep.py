@@ -5,9 +5,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 # Table 1's bit order (left, right, up, down, head), as in [avoidance.table] keys.
 TABLE_ORDER = ("left", "right", "up", "down", "head")
+
+
+class Ray(NamedTuple):
+    """A sector's latest return in one part of its window: -1 left of its centre, 0 the centre, 1 right
+    (a pointer's fan, or a scanner's sweep through the window); ``range_m`` None: nothing met."""
+
+    part: int
+    azimuth_deg: float  # body frame
+    range_m: float | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -17,7 +27,10 @@ class SectorState:
     ``range_m`` is the latest valid reading (``None``: no return, i.e. clear); ``age_s`` how old
     that reading is (``inf`` if there was none); ``valid`` whether it is younger than
     ``stale_ms`` (an invalid direction is unhealthy: its ``blocked`` bit is the last decided
-    value, not a fresh one); ``ground`` whether the latest reading was taken for the ground.
+    value, not a fresh one); ``ground`` whether the latest reading was taken for the ground;
+    ``azimuth_deg`` the body-frame azimuth that reading was taken at (a pointer aimed along the
+    track turns it off the sector's centre; None: the centre); ``rays`` the latest return in each part
+    of the window, fresh ones only, left to right (the ground's taken for nothing met).
     """
 
     name: str
@@ -26,6 +39,8 @@ class SectorState:
     valid: bool
     blocked: bool
     ground: bool = False
+    azimuth_deg: float | None = None
+    rays: tuple[Ray, ...] = ()
 
     @property
     def healthy(self) -> bool:

@@ -33,6 +33,7 @@ from pathguard.logs import get_logger
 from pathguard.planning.flown import FlyingModel
 from pathguard.planning.worker import PlannerWorker
 from pathguard.report.events import EventLog
+from pathguard.sensing.aim import TrackAim
 from pathguard.sensing.blocking import Attitude
 from pathguard.sensing.reader import SweepReader
 from pathguard.service.flight_record import TlogTap, TlogWriter
@@ -200,6 +201,9 @@ class Daemon:
             narrating = tg.create_task(narrator.run(), name="narrator")
             sensing = tg.create_task(self.reader.run(self.driver), name="sweep-reader")
             forward = tg.create_task(self._forward_distances(vehicle), name="distance-sensor")
+            schedule = getattr(self.driver, "schedule", None)  # a pointed single beam (a scanner has none)
+            aiming = (tg.create_task(TrackAim(schedule).run(vehicle), name="lidar-aim")
+                      if schedule is not None and schedule.aim_limit_deg > 0 else None)
             recording = tg.create_task(self.timeline.run(self), name="timeline") if self.timeline else None
             # Everything start-up made lives as long as the daemon: out of the collector's sight, a
             # full collection (30-50 ms over MAVSDK, numpy and the planner) never stalls a long flight.
@@ -227,7 +231,7 @@ class Daemon:
             done = asyncio.create_task(self.decision.completed.wait())
             stopping = asyncio.create_task(stop.wait())
             await asyncio.wait({done, stopping, deciding}, return_when=asyncio.FIRST_COMPLETED)
-            for task in (done, stopping, deciding, health, governing, forward, sensing, narrating, persisting,
+            for task in (done, stopping, deciding, health, governing, forward, aiming, sensing, narrating, persisting,
                          recording):
                 if task is not None:
                     task.cancel()

@@ -19,7 +19,8 @@ SIM_MODULE = "pathguard.sim.lidar"
 
 
 def pointing_schedule(config: LidarConfig, t0: float = 0.0) -> PointingSchedule:
-    return PointingSchedule(config.sectors, config.sweep_dwell_ms / 1000.0, t0=t0)
+    return PointingSchedule(config.sectors, config.sweep_dwell_ms / 1000.0, t0=t0, aim_limit_deg=config.aim_limit_deg,
+                            fan_deg=config.head_fan_deg)
 
 
 def make_driver(config: LidarConfig, *, driver: str | None = None, port: str | None = None,

@@ -89,7 +89,9 @@ class SimLidar:
         self.clock = clock
         self._rng = random.Random(seed)
         t0 = clock()
-        self.schedule = schedule or PointingSchedule(lidar_cfg.sectors, lidar_cfg.sweep_dwell_ms / 1000.0, t0=t0)
+        self.schedule = schedule or PointingSchedule(lidar_cfg.sectors, lidar_cfg.sweep_dwell_ms / 1000.0, t0=t0,
+                                                     aim_limit_deg=lidar_cfg.aim_limit_deg,
+                                                     fan_deg=lidar_cfg.head_fan_deg)
         self.status = DriverStatus(connected=True)
         self.status._window_t = t0  # the status rate window counts in this driver's clock
         self._next_t = t0
@@ -211,7 +213,7 @@ class SimLidar:
                     rng = None
             signal = 0.0 if rng is None else max(0.05, 1.0 - rng / self.max_range_m)
             self.status.count_reading(t)
-            out.append(Reading(t if stamp is None else stamp, d.azimuth_deg, d.elevation_deg, rng, signal))
+            out.append(Reading(t if stamp is None else stamp, d.azimuth_deg, d.elevation_deg, rng, signal, d.aim_deg))
         return out
 
     def _spike_for(self, sector: str) -> float | None:

@@ -9,10 +9,10 @@ import pytest
 
 from pathguard.configuration import Config
 from pathguard.decision.obstacle_map import ObstacleMap
-from pathguard.decision.sightings import Sightings
+from pathguard.decision.sightings import Sightings, fan_side
 from pathguard.link.state import VehicleState
 from pathguard.report.events import EventLog
-from pathguard.sensing.sweep import SectorState, SensorHealth, Sweep
+from pathguard.sensing.sweep import Ray, SectorState, SensorHealth, Sweep
 
 NORTH = VehicleState(e_m=0.0, n_m=0.0, alt_rel_m=50.0, heading_deg=0.0, roll_deg=0.0, pitch_deg=0.0)
 HEALTH = SensorHealth(True, True, 500.0, 0.0, {}, 0, ())
@@ -46,6 +46,51 @@ def test_a_blocked_head_names_its_obstacle_once_and_opens_one_epoch() -> None:
     assert next(iter(ids)) == rig.sightings.head_obstacle
     (o,) = rig.map.obstacles
     assert abs(o.y_m - 30.0) < o.radius_m + 1.0  # straight ahead, north
+
+
+def test_a_return_taken_with_the_pointer_aimed_is_mapped_along_its_own_ray() -> None:
+    """Head aimed 30 degrees right of the nose (a crab): its return at 30 m lies north-north-east, not
+    straight ahead of the nose."""
+    rig = Rig()
+    aimed = sweep(head=30.0)
+    aimed.sectors["head"] = SectorState("head", 30.0, 0.0, True, True, azimuth_deg=30.0)
+    rig.sightings.localize(aimed, NORTH, 0.0)
+    (o,) = rig.map.obstacles
+    bearing = np.degrees(np.arctan2(o.x_m, o.y_m))
+    assert abs(bearing - 30.0) < 3.0, (o.x_m, o.y_m)
+
+
+def fanned(left: float | None, centre: float | None, right: float | None) -> Sweep:
+    """A sweep whose head fan (-12, 0, +12 degrees) met what is given, blocked inside 40 m."""
+    out = sweep(head=centre)
+    rays = (Ray(-1, -12.0, left), Ray(0, 0.0, centre), Ray(1, 12.0, right))
+    out.sectors["head"] = SectorState("head", centre, 0.0, True, (centre or 1e9) < 40.0, azimuth_deg=0.0, rays=rays)
+    return out
+
+
+def test_the_fan_tells_the_side_an_obstacles_bulk_lies_on() -> None:
+    assert "right" == fan_side(fanned(30.0, 31.0, None))  # met on the nose and left of it: pass it on the right
+    assert "left" == fan_side(fanned(None, 31.0, 30.0))
+    assert fan_side(fanned(30.0, 29.0, 31.0)) is None  # a face across the whole fan: no side from it
+    assert fan_side(fanned(None, 31.0, None)) is None  # something narrow on the nose: no side either
+    assert fan_side(sweep(head=30.0)) is None  # no fan
+
+
+def test_a_blocked_head_maps_every_ray_of_its_fan() -> None:
+    """Met at 30 m on the nose and 31 m left of it: both returns shape the one obstacle, which lies where
+    they say, left of the nose, not centred on the nose's ray."""
+    rig = Rig()
+    rig.sightings.localize(fanned(31.0, 30.0, None), NORTH, 0.0)
+    (o,) = rig.map.obstacles
+    assert 2 == o.n_hits and o.x_m < 0.0
+
+
+def test_each_ray_of_the_fan_is_mapped_when_held_two_ticks() -> None:
+    rig = Rig()
+    for t in (0.0, 0.1):  # the nose meets nothing; 12 degrees right a return at 35 m, held
+        rig.sightings.map_returns(fanned(None, None, 35.0), NORTH, t, flying=True)
+    (o,) = rig.map.obstacles
+    assert abs(np.degrees(np.arctan2(o.x_m, o.y_m)) - 12.0) < 4.0
 
 
 def test_returns_are_mapped_when_held_two_ticks_in_flight_only() -> None:

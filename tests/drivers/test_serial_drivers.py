@@ -101,6 +101,24 @@ async def test_schedule_gives_each_reading_its_direction(pty: Pty) -> None:
     assert len({(r.azimuth_deg, r.elevation_deg) for r in readings}) >= 4
 
 
+async def test_an_aimed_schedule_turns_every_reading_and_says_by_how_much(pty: Pty) -> None:
+    """A pointer aimed 20 degrees right turns the whole pattern: each reading's azimuth is its direction's
+    plus the aim, and carries the aim, so it still bins into its own sector."""
+    cfg = LidarConfig()
+    schedule = PointingSchedule(cfg.sectors, 0.01, aim_limit_deg=30.0)
+    assert 20.0 == schedule.aim(20.0)
+    emu = TFminiEmulator(pty.master, rate_hz=500)
+    emu.start()
+    try:
+        readings = await collect(TFminiDriver(pty.path, schedule=schedule), 100)
+    finally:
+        emu.stop()
+    assert {20.0} == {r.aim_deg for r in readings}
+    assert [cfg.sectors[schedule.at(r.t_monotonic).name].azimuth_deg + 20.0 for r in readings] == [
+        r.azimuth_deg for r in readings]
+    assert {-25.0, 20.0, 65.0} <= {r.azimuth_deg for r in readings}
+
+
 async def test_garbage_and_bad_checksums_on_the_wire_are_counted(pty: Pty, wait_for) -> None:
     """Bytes written between frames are counted by kind and the good frames still arrive."""
     good = b"".join(TFminiEmulator(pty.master).frame(k) for k in range(5))

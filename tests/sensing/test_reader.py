@@ -265,3 +265,33 @@ async def test_run_survives_a_failing_driver_stream() -> None:
         await task
     assert driver.calls >= 2
     assert reader.errors["reader_exception"] >= 2
+
+
+def test_an_aimed_reading_bins_by_its_place_in_the_pattern_and_keeps_its_true_azimuth() -> None:
+    """Head aimed 25 degrees right (a crab) is read at azimuth 25, outside head's own window: the aim it
+    carries puts it back in head, and the sector keeps the azimuth it was taken at for mapping."""
+    reader, clock = make()
+    assert reader.sector_for(25.0, 0.0) is None
+    for _ in range(3):
+        clock.t += 0.002
+        reader.update(Reading(clock.t, 25.0, 0.0, 12.0, 100.0, 25.0))
+    sweep = reader.sweep
+    assert "00001" == sweep.bits
+    assert (12.0, 25.0) == (sweep["head"].range_m, sweep["head"].azimuth_deg)
+    clock.t += 0.002
+    reader.update(Reading(clock.t, 20.0, 0.0, 12.0, 100.0, 65.0))  # left's slot aimed 65 right: left, not head
+    assert 20.0 == reader.sweep["left"].azimuth_deg
+
+
+def test_each_part_of_a_window_keeps_its_own_latest_return() -> None:
+    """Head's fan at -12, 0 and +12 degrees: the sector's state holds each part's latest return, left to right,
+    so a tower met only left of the nose is told apart from one across the track."""
+    reader, clock = make()
+    for az, r in ((0.0, None), (-12.0, 30.0), (0.0, None), (12.0, None), (0.0, 33.0)):
+        clock.t += 0.002
+        reader.update(Reading(clock.t, az, 0.0, r, 100.0))
+    rays = reader.sweep["head"].rays
+    assert [(-1, -12.0, 30.0), (0, 0.0, 33.0), (1, 12.0, None)] == [tuple(r) for r in rays]
+    clock.t += 1.0  # older than stale_ms: no longer told
+    reader.tick()
+    assert () == reader.sweep["head"].rays
