@@ -521,14 +521,13 @@ class DecisionTask:
         self._flow = asyncio.create_task(flow, name="reroute")
         self._flow.add_done_callback(self._flow_done)
 
-    def _barrier_end(self, obstacle: Any, pos: np.ndarray, side: str) -> tuple[float, float, float]:
-        """The circle (x, y, radius + safety) a detour on ``side`` must pass: the obstacle's own, or where
-        known obstacles join it with no gap the aircraft could fly through (2 safety radii, a wall mapped
-        as a chain of circles), the last one of the chain on that side, so the wall is passed at its end
-        rather than by weaving along it from link to link."""
+    def _barrier(self, ids: set[int]) -> dict[int, Any]:
+        """The mapped obstacles joined to ``ids`` with no gap the aircraft could fly through (2 safety radii):
+        one barrier, a wall or a building mapped as a chain of circles."""
         safety = self.cfg.avoidance.safety_radius_m
         others = list(self.obstacles.obstacles)
-        group, frontier = {obstacle.id: obstacle}, [obstacle]
+        group = {o.id: o for o in others if o.id in ids}
+        frontier = list(group.values())
         while frontier:
             a = frontier.pop()
             for b in others:
@@ -536,6 +535,15 @@ class DecisionTask:
                 if b.id not in group and gap < 2 * safety:
                     group[b.id] = b
                     frontier.append(b)
+        return group
+
+    def _barrier_end(self, obstacle: Any, pos: np.ndarray, side: str) -> tuple[float, float, float]:
+        """The circle (x, y, radius + safety) a detour on ``side`` must pass: the obstacle's own, or where
+        known obstacles join it with no gap the aircraft could fly through (2 safety radii, a wall mapped
+        as a chain of circles), the last one of the chain on that side, so the wall is passed at its end
+        rather than by weaving along it from link to link."""
+        safety = self.cfg.avoidance.safety_radius_m
+        group = self._barrier({obstacle.id})
         axis = np.array([obstacle.x_m, obstacle.y_m]) - pos
         axis /= max(1e-9, float(np.hypot(*axis)))
         right = np.array([axis[1], -axis[0]])
@@ -702,8 +710,11 @@ class DecisionTask:
         circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
         side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
-        if previous is not None and ids <= previous.obstacles and side in (None, previous.side):
-            side = previous.side  # tightening the same turn round the same obstacle: keep its side
+        if previous is not None and side in (None, previous.side) and (
+                ids <= previous.obstacles or ids <= self._barrier(previous.obstacles).keys()):
+            # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
+            # (a building's next stretch of face, met as the turn swings along it): keep its side
+            side = previous.side
         side = side or fan_side(sweep) or open_side(sweep)
         if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
             toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
