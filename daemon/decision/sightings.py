@@ -25,10 +25,12 @@ MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick bef
 COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
 TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
 OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
+FAN_SIDE_M = 2.0  # head's fan (16 m apart at 38 m): a face 7 degrees or more off square says which way it recedes
+FLAT_M = 1.0  # a face whose centre return lies within this of its sides' mean is flat (a tower's is metres nearer)
 
 
-def _open(left: float, right: float) -> str | None:
-    if left == right or abs(left - right) < OPEN_SIDE_M:  # inf == inf: neither meets anything
+def _open(left: float, right: float, least_m: float = OPEN_SIDE_M) -> str | None:
+    if left == right or abs(left - right) < least_m:  # inf == inf: neither meets anything
         return None
     return "left" if left > right else "right"
 
@@ -44,16 +46,34 @@ def open_side(sweep: Any) -> str | None:
     return _open(reach("left"), reach("right"))
 
 
-def fan_side(sweep: Any) -> str | None:
-    """The side of the nose where head's fan meets nothing while the other side meets what blocks: the
-    obstacle's bulk lies on that other side. None: the fan has no rays either side, or both meet it."""
+def _fan(sweep: Any) -> tuple[float, float, float] | None:
+    """Head's fan: the latest return left of the nose, on it and right of it (inf: nothing met)."""
     rays = {r.part: r.range_m for r in sweep["head"].rays}
-    if -1 not in rays or 1 not in rays:
+    if not {-1, 0, 1} <= rays.keys():
         return None
-    left, right = (math.inf if rays[k] is None else rays[k] for k in (-1, 1))
-    if math.isfinite(left) and math.isfinite(right):
-        return None  # a face across the track: which way is shorter is for the side beams and the route
-    return _open(left, right)
+    left, centre, right = (math.inf if rays[k] is None else rays[k] for k in (-1, 0, 1))
+    return left, centre, right
+
+
+def fan_side(sweep: Any) -> str | None:
+    """The side of the nose where head's fan meets nothing, or meets it further off (by FAN_SIDE_M or more):
+    the obstacle's bulk lies on the other side. None: no fan, or nothing to tell the sides apart."""
+    fan = _fan(sweep)
+    return None if fan is None else _open(fan[0], fan[2], FAN_SIDE_M)
+
+
+def face_side(sweep: Any) -> str | None:
+    """The side a flat face across head's whole fan recedes toward (7 degrees or more off square): a turn
+    that way is parallel to it sooner (90 degrees less its angle, against 90 plus it the other way), so it
+    is the side a wall or a building is passed by. A round body is not flat (its centre return is nearer
+    than its sides' mean by more than FLAT_M): which way round it is for the route to say. None: no such face."""
+    fan = _fan(sweep)
+    if fan is None or not all(map(math.isfinite, fan)):
+        return None
+    left, centre, right = fan
+    if abs(centre - (left + right) / 2.0) > FLAT_M:
+        return None
+    return _open(left, right, FAN_SIDE_M)
 
 
 class Sightings:

@@ -705,12 +705,13 @@ class Vehicle:
         """Bank limit, airspeeds and L1 tuning from the autopilot (4.5+ names, else the older centi-unit ones);
         what it does not answer keeps the value read before (or the default)."""
         a = self.aircraft
-        bank = await self._param_either("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01)
-        cruise = await self._param_either("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", 0.01)
-        low = await self._param_either("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0)
-        high = await self._param_either("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0)
-        period = await self.read_param("NAVL1_PERIOD", 0.6)
-        damping = await self.read_param("NAVL1_DAMPING", 0.6)
+        # Asked all at once: each is answered on its own, and one the firmware lacks costs its timeout once.
+        bank, cruise, low, high, period, damping = await asyncio.gather(
+            self._param_either("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01),
+            self._param_either("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", 0.01),
+            self._param_either("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0),
+            self._param_either("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0),
+            self.read_param("NAVL1_PERIOD", 0.6), self.read_param("NAVL1_DAMPING", 0.6))
         self.aircraft = Aircraft(bank_limit_deg=bank if bank and 0 < bank < 90 else a.bank_limit_deg,
                                  airspeed_cruise_m_s=cruise if cruise and cruise > 0 else a.airspeed_cruise_m_s,
                                  airspeed_min_m_s=low if low and low > 0 else a.airspeed_min_m_s,
@@ -730,7 +731,7 @@ class Vehicle:
     async def _read_link_params(self) -> None:
         """RCMAP_* for the override channels; MAV_GCS_SYSID (4.7) or SYSID_MYGCS to check our GCS id."""
         names = ("RCMAP_ROLL", "RCMAP_PITCH", "RCMAP_THROTTLE", "RCMAP_YAW")
-        values = [await self.read_param(n, 0.6) for n in names]
+        values = await asyncio.gather(*(self.read_param(n, 0.6) for n in names))
         if all(v is not None for v in values):
             try:
                 self.rcmap = RcMap(*(int(v) for v in values))  # type: ignore[arg-type]

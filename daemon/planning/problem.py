@@ -17,6 +17,7 @@ the cycle away from the dummy.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -106,6 +107,23 @@ class Problem:
     def tour_cost(self, tour: Sequence[int]) -> float:
         t = np.asarray(tour)
         return float(self.cost[t, np.roll(t, -1)].sum())
+
+
+EXACT_MAX_FREE = 8  # 8! = 40320 orders of the free nodes: a few milliseconds in numpy
+
+
+def exact_optimum(problem: Problem) -> float | None:
+    """The shortest tour's cost, by trying every order of the free nodes; None when there are too many
+    (a search that reaches this cost may stop: no time it is given can find a shorter tour)."""
+    free, fixed, c = problem.free, problem.fixed, problem.cost
+    if len(free) > EXACT_MAX_FREE:
+        return None
+    prefix = float(sum(c[a, b] for a, b in itertools.pairwise(fixed)))
+    if not free:
+        return prefix + float(c[fixed[-1], fixed[0]])
+    orders = np.array(list(itertools.permutations(free)), dtype=np.intp)
+    total = (c[fixed[-1], orders[:, 0]] + c[orders[:, :-1], orders[:, 1:]].sum(axis=1) + c[orders[:, -1], fixed[0]])
+    return prefix + float(total.min())
 
 
 def make_problem(cost: np.ndarray, start: int, end: int | None, closed: bool) -> Problem:

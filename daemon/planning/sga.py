@@ -24,7 +24,7 @@ import numpy as np
 from pathguard.planning import operators
 from pathguard.planning.construct import nn_order
 from pathguard.planning.local_search import LocalSearch
-from pathguard.planning.problem import Problem
+from pathguard.planning.problem import Problem, exact_optimum
 
 DUPLICATE_M = 1e-6  # tours whose lengths differ by less are taken to be the same tour
 
@@ -150,11 +150,14 @@ def run_sga(problem: Problem, params: SgaParams, rng: np.random.Generator,
     best_i = int(np.argmin(lengths))
     best, best_cost = pop[best_i], lengths[best_i]
     initial_cost = best_cost
+    # A small problem's optimum is known at once: reached, no deadline's time can better it.
+    optimum = exact_optimum(problem)
+    optimal = (lambda: False) if optimum is None else (lambda: best_cost <= optimum + DUPLICATE_M)
 
     # A small tour has few places left to improve: give up sooner (n = 12 is solved in a few generations).
     stall_limit = None if params.stall_generations is None else min(params.stall_generations, max(10, len(free)))
     generation = offspring = stall = 0
-    while (params.generations is None or generation < params.generations) and not should_stop():
+    while (params.generations is None or generation < params.generations) and not should_stop() and not optimal():
         mates = operators.roulette(lengths, len(pop), rng)
         children: list[list[int]] = []
         child_lengths: list[float] = []

@@ -83,3 +83,22 @@ def test_params_from_config():
     params = sga_params_from_config(PlannerConfig(preset="paper", population=20, mutation_p=0.05))
     assert replace(PAPER, population=20, mutation_p=0.05) == params
     assert DEFAULT == sga_params_from_config(PlannerConfig())
+
+
+def test_a_small_problem_stops_at_its_optimum_instead_of_using_the_deadline():
+    """Up to 8 free points every order is tried at the start: once the SGA holds a tour that short, no time
+    can better it, so even an endless search with a minute's deadline returns the optimum at once (closed
+    tour and open path alike), and one point more is searched until told as before."""
+    from pathguard.planning.problem import distance_matrix, exact_optimum, make_problem
+
+    from .exact import held_karp
+
+    for n, closed, end in ((9, True, None), (10, False, 9), (4, True, None)):
+        xy = uniform(n, 40 + n)
+        t0 = time.perf_counter()
+        route = plan_route(xy, start=0, end=end, closed=closed, params=ENDLESS, deadline_s=60.0, seed=1)
+        assert time.perf_counter() - t0 < 10.0
+        assert abs(route.length_m - held_karp(xy, start=0, end=end, closed=closed)) < 1e-6
+        problem = make_problem(distance_matrix(xy), 0, end, closed)
+        assert abs(exact_optimum(problem) - problem.tour_cost(problem.canonical(route.order))) < 1e-6
+    assert exact_optimum(make_problem(distance_matrix(uniform(10, 1)), 0, None, True)) is None  # 9 free: searched
