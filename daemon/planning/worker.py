@@ -149,6 +149,7 @@ class PlannerWorker:
         self._lock = asyncio.Lock()
         self.restarts = 0
         self.jobs = 0
+        self.kill_next_job = False  # fault injection: SIGKILL the process right after it takes the next job
         self.nice_error: str | None = None  # why the worker could not lower its priority, if it could not
         self._reader: threading.Thread | None = None
         self._inbox: asyncio.Queue | None = None
@@ -194,6 +195,9 @@ class PlannerWorker:
             self.jobs += 1
             try:
                 self._conn.send(job)
+                if self.kill_next_job:  # fault injection: killed with the job in hand
+                    self.kill_next_job = False
+                    self.kill()
                 while True:
                     flown_s = (job.flown.budget_s if job.flown is not None else 0.0) + (
                         job.check.budget_s if job.check is not None else 0.0)

@@ -64,7 +64,7 @@ def apply_companion_fault(spec: Any, lidar: Any, daemon: Any, *, lidar_s_per_sim
         case "lidar_spike":
             lidar.spike(spec.range_m, spec.count, spec.sector)
         case "worker_kill":
-            daemon.worker.kill()
+            daemon.worker.kill_next_job = True  # SIGKILLed with its next job in hand, as the OOM killer would
         case "worker_hang":
             daemon.decision.worker_hang_s = duration
         case "worker_slow":
