@@ -25,14 +25,7 @@ MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick bef
 COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
 TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
 OPEN_SIDE_M = 5.0  # side returns closer than this to each other say nothing of which side is open
-FAN_SIDE_M = 2.0  # head's fan (16 m apart at 38 m): a face 7 degrees or more off square says which way it recedes
-FLAT_M = 1.0  # a face whose centre return lies within this of its sides' mean is flat (a tower's is metres nearer)
-
-
-def _open(left: float, right: float, least_m: float = OPEN_SIDE_M) -> str | None:
-    if left == right or abs(left - right) < least_m:  # inf == inf: neither meets anything
-        return None
-    return "left" if left > right else "right"
+FLAT_M = 1.0  # a fan's side return nearer than the nose's by this: the obstacle comes toward the aircraft there
 
 
 def open_side(sweep: Any) -> str | None:
@@ -43,7 +36,10 @@ def open_side(sweep: Any) -> str | None:
         seen = s.valid and not s.ground and s.range_m is not None and math.isfinite(s.range_m)
         return s.range_m if seen else math.inf
 
-    return _open(reach("left"), reach("right"))
+    left, right = reach("left"), reach("right")
+    if left == right or abs(left - right) < OPEN_SIDE_M:  # inf == inf: neither beam meets anything
+        return None
+    return "left" if left > right else "right"
 
 
 def _fan(sweep: Any) -> tuple[float, float, float] | None:
@@ -56,24 +52,20 @@ def _fan(sweep: Any) -> tuple[float, float, float] | None:
 
 
 def fan_side(sweep: Any) -> str | None:
-    """The side of the nose where head's fan meets nothing, or meets it further off (by FAN_SIDE_M or more):
-    the obstacle's bulk lies on the other side. None: no fan, or nothing to tell the sides apart."""
+    """The side to pass what head's fan meets, when the fan says: a return left or right of the nose that is
+    nearer than the nose's own (by FLAT_M or more) means the obstacle comes toward the aircraft on that side
+    (the nose meets its flank, or a face angled across the track: turning the other way, the aircraft is
+    parallel to it sooner, 90 degrees less its angle against 90 plus it), so the other side. A body whose
+    sides curve away from the nose's return (a tower met near its front) says nothing: which way round it is
+    for the route to say. None also with no fan, or both sides alike."""
     fan = _fan(sweep)
-    return None if fan is None else _open(fan[0], fan[2], FAN_SIDE_M)
-
-
-def face_side(sweep: Any) -> str | None:
-    """The side a flat face across head's whole fan recedes toward (7 degrees or more off square): a turn
-    that way is parallel to it sooner (90 degrees less its angle, against 90 plus it the other way), so it
-    is the side a wall or a building is passed by. A round body is not flat (its centre return is nearer
-    than its sides' mean by more than FLAT_M): which way round it is for the route to say. None: no such face."""
-    fan = _fan(sweep)
-    if fan is None or not all(map(math.isfinite, fan)):
+    if fan is None:
         return None
     left, centre, right = fan
-    if abs(centre - (left + right) / 2.0) > FLAT_M:
+    near = min(left, right)
+    if not math.isfinite(near) or near > centre - FLAT_M or abs(left - right) < FLAT_M:
         return None
-    return _open(left, right, FAN_SIDE_M)
+    return "right" if left < right else "left"
 
 
 class Sightings:

@@ -54,7 +54,7 @@ from pathguard.decision.resume import (
     visited_before,
 )
 from pathguard.decision.route_legs import RouteLegs
-from pathguard.decision.sightings import Sightings, face_side, fan_side, open_side
+from pathguard.decision.sightings import Sightings, fan_side, open_side
 from pathguard.decision.table import DecisionTable, Row
 from pathguard.link.errors import LinkError, MissionError
 from pathguard.link.missions import compare_missions
@@ -715,10 +715,9 @@ class DecisionTask:
             # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
             # (a building's next stretch of face, met as the turn swings along it): keep its side
             side = previous.side
-        # A flat face is passed the way it recedes; Table 1 leaving the side open, the side beams then say
-        # which way is open, and NN's TP the rest (the paper's rule: the detour round what the fan mapped).
-        # With no TP to choose by, the fan says which side of the nose the obstacle's bulk lies on.
-        side = side or face_side(sweep) or open_side(sweep) or (None if remaining else fan_side(sweep))
+        # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the side
+        # beams which way is open, and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
+        side = side or fan_side(sweep) or open_side(sweep)
         if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
             toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
             circle = self._barrier_end(obstacle, pos, toward)

@@ -9,7 +9,7 @@ import pytest
 
 from pathguard.configuration import Config
 from pathguard.decision.obstacle_map import ObstacleMap
-from pathguard.decision.sightings import Sightings, face_side, fan_side
+from pathguard.decision.sightings import Sightings, fan_side
 from pathguard.link.state import VehicleState
 from pathguard.report.events import EventLog
 from pathguard.sensing.sweep import Ray, SectorState, SensorHealth, Sweep
@@ -68,21 +68,20 @@ def fanned(left: float | None, centre: float | None, right: float | None) -> Swe
     return out
 
 
-def test_the_fan_tells_the_side_an_obstacles_bulk_lies_on() -> None:
-    assert "right" == fan_side(fanned(30.0, 31.0, None))  # met on the nose and left of it: its bulk lies left
-    assert "left" == fan_side(fanned(None, 31.0, 30.0))
-    assert fan_side(fanned(30.5, 29.0, 31.0)) is None  # both sides alike: no side from it
-    assert fan_side(fanned(None, 31.0, None)) is None  # something narrow on the nose: no side either
+def test_the_fan_tells_the_side_an_obstacle_comes_toward_the_aircraft_on() -> None:
+    # The nose meets a tower's flank; left of it the beam meets its body nearer: pass it on the right.
+    assert "right" == fan_side(fanned(27.0, 31.0, None))
+    assert "left" == fan_side(fanned(None, 31.0, 27.5))
+    assert "right" == fan_side(fanned(27.0, 30.0, 33.0))  # a wall angled across: parallel to it sooner that way
+    assert "left" == fan_side(fanned(33.2, 30.1, 27.0))
+    assert fan_side(fanned(30.5, 30.0, 30.4)) is None  # square on: either way
+    # A round tower met near its front, a metre off its centre: its sides curve away from the nose's return,
+    # one fan ray misses it, and nothing says which way round is better (the route's TP does).
+    assert fan_side(fanned(33.2, 30.0, None)) is None
+    assert fan_side(fanned(34.0, 30.0, 36.5)) is None
+    assert fan_side(fanned(None, 31.0, None)) is None  # something narrow on the nose
+    assert fan_side(fanned(27.0, None, 27.2)) is None  # both sides alike, the nose through a gap
     assert fan_side(sweep(head=30.0)) is None  # no fan
-
-
-def test_a_flat_face_across_the_fan_is_passed_the_way_it_recedes_and_a_round_body_is_not_a_face() -> None:
-    assert "right" == face_side(fanned(27.0, 30.0, 33.0))  # a wall receding to the right: parallel to it sooner
-    assert "left" == face_side(fanned(33.2, 30.1, 27.0))
-    assert face_side(fanned(30.5, 30.0, 30.4)) is None  # square on: either way
-    # A tower of radius 8 met 0.5 m off its centre: the nose's return metres nearer than the sides' mean.
-    assert face_side(fanned(34.0, 30.0, 36.5)) is None
-    assert face_side(fanned(30.0, 31.0, None)) is None  # not across the whole fan
 
 
 def test_a_blocked_head_maps_every_ray_of_its_fan() -> None:

@@ -86,16 +86,21 @@ async def test_original_tfmini_without_command_replies_still_streams(pty: Pty) -
     assert driver.configured_rate_hz is None
 
 
+async def pointed_readings(pty: Pty, schedule: PointingSchedule, n: int) -> list[Reading]:
+    """``n`` readings of a TFmini at 500 Hz on ``pty``, pointed by ``schedule``."""
+    emu = TFminiEmulator(pty.master, rate_hz=500)
+    emu.start()
+    try:
+        return await collect(TFminiDriver(pty.path, schedule=schedule), n)
+    finally:
+        emu.stop()
+
+
 async def test_schedule_gives_each_reading_its_direction(pty: Pty) -> None:
     """Readings take the pointing schedule's direction at their arrival time."""
     cfg = LidarConfig()
     schedule = PointingSchedule(cfg.sectors, 0.01)
-    emu = TFminiEmulator(pty.master, rate_hz=500)
-    emu.start()
-    try:
-        readings = await collect(TFminiDriver(pty.path, schedule=schedule), 200)
-    finally:
-        emu.stop()
+    readings = await pointed_readings(pty, schedule, 200)
     expected = [(schedule.at(r.t_monotonic).azimuth_deg, schedule.at(r.t_monotonic).elevation_deg) for r in readings]
     assert expected == [(r.azimuth_deg, r.elevation_deg) for r in readings]
     assert len({(r.azimuth_deg, r.elevation_deg) for r in readings}) >= 4
@@ -107,12 +112,7 @@ async def test_an_aimed_schedule_turns_every_reading_and_says_by_how_much(pty: P
     cfg = LidarConfig()
     schedule = PointingSchedule(cfg.sectors, 0.01, aim_limit_deg=30.0)
     assert 20.0 == schedule.aim(20.0)
-    emu = TFminiEmulator(pty.master, rate_hz=500)
-    emu.start()
-    try:
-        readings = await collect(TFminiDriver(pty.path, schedule=schedule), 100)
-    finally:
-        emu.stop()
+    readings = await pointed_readings(pty, schedule, 100)
     assert {20.0} == {r.aim_deg for r in readings}
     assert [cfg.sectors[schedule.at(r.t_monotonic).name].azimuth_deg + 20.0 for r in readings] == [
         r.azimuth_deg for r in readings]
