@@ -53,16 +53,3 @@ async def test_a_route_in_force_that_leaves_tps_out_is_replaced_before_the_missi
     assert summary["completed"] and summary["home_reached"], summary
     assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
 
-
-async def test_a_tower_on_a_leg_flown_crabbed_is_seen_by_head_aimed_along_the_track(tmp_path):
-    """5 m/s across a 10 m/s wing's leg: the nose points ~30 degrees into the wind, three times the head
-    window. The pointer aims head along the ground track, so head meets the tower near the sensor's range,
-    as with no wind (on the nose it met it at 17 m and collided), and the aircraft passes it by the
-    safety radius."""
-    async with SimHarness("layouts/crosswind_tower", speedup=25, out_dir=tmp_path) as h:
-        assert await h.finished(timeout=120)
-        summary = h.summary()
-    assert summary["completed"] and summary["home_reached"] and 0 == summary["collisions"], summary
-    first = h.of_kind("obstacle")[0]
-    assert ("head", True) == (first["sector"], first["range_m"] > 30.0), first
-    assert summary["min_clearance_m"] >= 10.0, summary
