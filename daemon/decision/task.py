@@ -711,7 +711,7 @@ class DecisionTask:
         side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
         if previous is not None and side in (None, previous.side) and (
-                ids <= previous.obstacles or ids <= self._barrier(previous.obstacles).keys()):
+                ids <= previous.obstacles | self._barrier(previous.obstacles).keys()):
             # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
             # (a building's next stretch of face, met as the turn swings along it): keep its side
             side = previous.side

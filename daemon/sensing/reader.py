@@ -142,7 +142,8 @@ class SweepReader:
                 return False
             if rng > self.max_range_m:
                 rng = None  # beyond the rated range: nothing seen within range
-        name = self.sector_for(reading.azimuth_deg - reading.aim_deg, reading.elevation_deg)
+        in_pattern = reading.azimuth_deg - reading.aim_deg  # where the pointer's pattern puts it
+        name = self.sector_for(in_pattern, reading.elevation_deg)
         if name is None:
             self.unbinned += 1
             return False
@@ -161,7 +162,7 @@ class SweepReader:
         was_valid = s.last_valid_t is not None and reading.t_monotonic - s.last_valid_t <= self.stale_s
         s.range_m = rng
         s.azimuth_deg = reading.azimuth_deg
-        s.rays[s.part(reading.azimuth_deg - reading.aim_deg)] = (reading.azimuth_deg, effective, reading.t_monotonic)
+        s.rays[s.part(in_pattern)] = (reading.azimuth_deg, effective, reading.t_monotonic)
         s.last_valid_t = reading.t_monotonic
         if bits_changed or not was_valid or self.on_update is not None:
             self._publish(reading.t_monotonic, True)
