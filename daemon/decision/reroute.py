@@ -95,14 +95,19 @@ def nearest_reachable(from_xy, points_xy: np.ndarray, circle: tuple[float, float
 
 def plan_reroute(position_xy, heading_deg: float, circle: tuple[float, float, float],
                  remaining_xy: np.ndarray, side: Side | None, offset_m: float, face_m: float | None = None,
-                 course=None) -> Reroute:
+                 course=None, home_xy=None) -> Reroute:
     """Temporary TPs on ``side`` and the TP to rejoin at: the nearest one reachable without crossing
     the obstacle. With ``side`` None (Table 1 leaves it open) the side is the one toward that TP.
     The second temporary TP (past the far edge) is kept only when the leg from the first to that
-    TP would still cross the obstacle. ``face_m``, ``course``: see ``temporary_tps``."""
-    if not len(remaining_xy):
-        side = side or "left"
-        return Reroute(side, temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course), -1)
+    TP would still cross the obstacle. With no TP left the goal is Home (``home_xy``, default the
+    origin; ``next_tp`` -1): an obstacle met after the last TP, Home behind, is turned from toward
+    Home, not flown round to its far side. ``face_m``, ``course``: see ``temporary_tps``."""
+    if not len(remaining_xy):  # the goal is Home: toward it, and past the obstacle only if it stands between
+        home = np.zeros(2) if home_xy is None else np.asarray(home_xy, dtype=float)
+        side = side or side_of(position_xy, heading_deg, home)
+        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
+        leg = segments_clear(temp[:1], home[None, :], np.array([circle[:2]]), np.array([circle[2]]))
+        return Reroute(side, temp[:1] if leg.all() else temp, -1)
     if side is None:
         next_tp = nearest_reachable(position_xy, remaining_xy, circle)
         side = side_of(position_xy, heading_deg, remaining_xy[next_tp])

@@ -61,9 +61,16 @@ class RouteLegs:
         temp = rr.temporary_xy
         return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], remaining[rr.next_tp])
 
-    def hop(self, from_xy: np.ndarray, tp: int) -> list[Leg]:
-        """The detour points from ``from_xy`` to TP ``tp`` round every known obstacle (none if the leg is clear)."""
-        pair = np.vstack([np.asarray(from_xy, dtype=float)[None, :], self.tps_xy[tp][None, :]])
+    def home_detour(self, rr: Any) -> list[Leg]:
+        """With no TP left: the temporary TPs and the detour points from there to Home."""
+        temp = rr.temporary_xy
+        return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], None)
+
+    def hop(self, from_xy: np.ndarray, tp: int | None) -> list[Leg]:
+        """The detour points from ``from_xy`` to TP ``tp`` (None: Home) round every known obstacle (none if
+        the leg is clear)."""
+        to_xy = np.zeros(2) if tp is None else self.tps_xy[tp]
+        pair = np.vstack([np.asarray(from_xy, dtype=float)[None, :], to_xy[None, :]])
         circles = self.circles(pair)
         if not circles:
             return []

@@ -718,9 +718,9 @@ class DecisionTask:
         # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the side
         # beams which way is open, and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
         side = side or fan_side(sweep) or open_side(sweep)
-        if remaining:  # the side the detour takes (Table 1's, or toward the TP NN rejoins at), then its end
-            toward = side or side_of(pos, s.heading_deg, remaining_xy[nearest_reachable(pos, remaining_xy, circle)])
-            circle = self._barrier_end(obstacle, pos, toward)
+        # the side the detour takes (Table 1's, or toward the TP NN rejoins at, or Home), then its end
+        goal_xy = remaining_xy[nearest_reachable(pos, remaining_xy, circle)] if remaining else np.zeros(2)
+        circle = self._barrier_end(obstacle, pos, side or side_of(pos, s.heading_deg, goal_xy))
         course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
         axis = layout_axis(pos, s.heading_deg, (obstacle.x_m, obstacle.y_m), course)
         face_m = float((np.array([obstacle.x_m, obstacle.y_m]) - pos) @ axis) - obstacle.radius_m \
@@ -747,8 +747,7 @@ class DecisionTask:
             detour = self.legs.detour(rr, remaining) if remaining else []
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
-            nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else [
-                Leg("temp", tuple(p)) for p in rr.temporary_xy]
+            nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else self.legs.home_detour(rr)
             nn_plan = RoutePlan(epoch, "nn", tuple(self.mission.framed(nn_legs, takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
             self.mission.pending, self.mission.pending_try_t = (nn_plan, 1), time.monotonic()

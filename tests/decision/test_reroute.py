@@ -55,6 +55,21 @@ def test_tp_behind_the_obstacle_is_passed_over():
     assert (2, "left") == (r.next_tp, r.side)
 
 
+@pytest.mark.parametrize(("home", "side"), [((-150.0, 60.0), "right"), ((150.0, 60.0), "left")])
+def test_with_no_tp_left_the_turn_is_toward_home_and_not_round_to_the_far_side(home, side):
+    """The last TP taken flying south, a wall 45 m on (bench avoid seed 2): Home lies behind, so the
+    turn goes toward it and stops abreast of the face; it does not fly round to the wall's far side
+    (its second point) and back. Home beyond the obstacle keeps the way round it."""
+    pos, circle = np.array([0.0, 0.0]), (0.0, -45.0 - 25.0, 40.0)
+    r = plan_reroute(pos, 180.0, circle, np.empty((0, 2)), None, 30.0, home_xy=home)
+    assert (side, -1, 1) == (r.side, r.next_tp, len(r.temporary_xy))
+    assert r.temporary_xy[0][1] > circle[1] + circle[2] - 35.0  # short of the obstacle's near half
+    assert segment_distance(circle[:2], r.temporary_xy[0], home) > circle[2]
+    beyond = plan_reroute(pos, 180.0, circle, np.empty((0, 2)), None, 30.0, home_xy=(0.0, -115.0))
+    assert 2 == len(beyond.temporary_xy)
+    assert segment_distance(circle[:2], beyond.temporary_xy[1], (0.0, -115.0)) > circle[2]
+
+
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_the_first_temporary_tp_stays_short_of_the_face_seen(side):
     """One return says nothing of how far a face runs to the side: the turn toward the first temporary TP
