@@ -4,14 +4,21 @@ ArduCopter's AC_Avoid limits speed by the distance to obstacles; a wing cannot s
 limits it by the distance the LIDAR sees. The limit is DO_CHANGE_SPEED (accepted in AUTO and GUIDED
 only, inside [AIRSPEED_MIN, AIRSPEED_MAX]); ArduPlane forgets it on every mode change (Mode::enter),
 so it is sent again on each entry to AUTO or GUIDED, and cruise is restored (-2) when the flight ends.
+
+The range bounds the speed over the ground toward what lies ahead, not the airspeed: with a tailwind
+the aircraft closes on an obstacle at airspeed plus wind. The tailwind along the track (groundspeed
+less airspeed, averaged over a few seconds of flight so a gust does not move the limit) is taken off
+the speed the sensor allows; into wind the plan's own limit holds.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 from typing import Any
 
 from pathguard.aircraft import SpeedPlan, speed_plan
+from pathguard.flight_model import eas2tas
 from pathguard.link.errors import LinkError
 from pathguard.link.state import PlaneMode, mode_name
 from pathguard.logs import get_logger
@@ -21,42 +28,85 @@ log = get_logger("decision.speed")
 GOVERNED_MODES = frozenset({PlaneMode.AUTO, PlaneMode.GUIDED})
 RETRY_S = 1.0  # wall seconds between attempts when the autopilot refused
 USABLE_RANGE = 0.95  # of the sensor's maximum range: the last metres go to debounce and noise
+TAILWIND_TAU_S = 4.0  # flight seconds the tailwind estimate averages over: a gust passes, a new leg's wind shows
+STEP_M_S = 0.5  # a tailwind moves the limit in these steps, so telemetry's noise does not resend it
+# Less than this is not told from still air: the air's temperature (true over equivalent airspeed) is not known
+DEADBAND_M_S = 0.5
 
 
 class SpeedGovernor:
     """``plan`` is computed from the aircraft the autopilot reported; ``run()`` keeps it in force."""
 
-    def __init__(self, vehicle: Any, cfg: Any, events: Any) -> None:
+    def __init__(self, vehicle: Any, cfg: Any, events: Any, speedup: float = 1.0) -> None:
         self.vehicle = vehicle
         self.events = events
+        self.speedup = speedup  # flight seconds per wall second (a simulator run faster than real time)
         self.plan: SpeedPlan = speed_plan(vehicle.aircraft, cfg.lidar.max_range_m * USABLE_RANGE,
                                           cfg.avoidance.safety_radius_m)
         self.sent = 0
+        self.tailwind_m_s = 0.0
+        self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)
         self._applied_mode: int | None = None  # the mode in which the limit was last accepted
+        self._seen_t: float | None = None
+
+    def limit_for(self, tailwind_m_s: float) -> float | None:
+        """The airspeed to fly with ``tailwind_m_s`` along the track: the plan's, or lower so that the
+        groundspeed stays within what the sensor allows (in STEP_M_S steps, never below the aircraft's
+        minimum); None is cruise."""
+        p = self.plan
+        base = p.target_m_s if p.target_m_s is not None else p.cruise_m_s
+        want = p.allowed_m_s - (tailwind_m_s if tailwind_m_s >= DEADBAND_M_S else 0.0)
+        if want < base:
+            base = max(p.aircraft.airspeed_min_m_s, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
+        return None if base >= p.cruise_m_s - 1e-6 else round(base, 1)
+
+    def observe(self, s: Any) -> None:
+        """Fold one telemetry snapshot's tailwind (groundspeed less true airspeed: ArduPlane reports the
+        equivalent one, so it is scaled for the height flown, ISA) into the estimate."""
+        if not (math.isfinite(s.groundspeed_m_s) and math.isfinite(s.airspeed_m_s)) \
+                or s.airspeed_m_s < 0.5 * self.plan.aircraft.airspeed_min_m_s:
+            return  # on the ground, or no airspeed: nothing to learn
+        tas = s.airspeed_m_s * (eas2tas(s.alt_amsl_m) if math.isfinite(s.alt_amsl_m) else 1.0)
+        weight = 1.0 if self._seen_t is None else 1.0 - math.exp(
+            -max(0.0, s.t_monotonic - self._seen_t) * self.speedup / TAILWIND_TAU_S)
+        self._seen_t = s.t_monotonic
+        self.tailwind_m_s += weight * (s.groundspeed_m_s - tas - self.tailwind_m_s)
+
+    def _changes(self, want: float | None) -> bool:
+        """Is ``want`` worth sending over the limit in force? Lower at once (the tailwind grew); higher only
+        by two steps or more, so a limit at a step's edge does not go back and forth with the gusts."""
+        now = self.plan.cruise_m_s if self.limit_m_s is None else self.limit_m_s
+        new = self.plan.cruise_m_s if want is None else want
+        return new < now - 1e-6 or new >= now + 2 * STEP_M_S - 1e-6
 
     async def run(self) -> None:
-        if self.plan.target_m_s is None:
-            return
         async for s in self.vehicle.states():
             if not s.armed or s.custom_mode not in GOVERNED_MODES:
                 self._applied_mode = None
                 continue
-            if s.custom_mode == self._applied_mode:
+            self.observe(s)
+            want = self.limit_for(self.tailwind_m_s)
+            entered = s.custom_mode != self._applied_mode
+            if not entered and not self._changes(want):
+                continue
+            if entered and want is None:  # the mode's entry restored cruise already
+                self._applied_mode, self.limit_m_s = s.custom_mode, None
                 continue
             try:
-                await self.vehicle.change_speed(self.plan.target_m_s)
+                await self.vehicle.change_speed(want)
             except (LinkError, TimeoutError) as exc:
                 log.warning("speed_limit_refused", error=str(exc), retry_s=RETRY_S)
                 await asyncio.sleep(RETRY_S)
                 continue
-            self._applied_mode = s.custom_mode
+            self._applied_mode, self.limit_m_s = s.custom_mode, want
             self.sent += 1
-            self.events.emit("speed_limit", airspeed_m_s=self.plan.target_m_s, mode=mode_name(s.custom_mode))
+            self.events.emit("speed_limit", airspeed_m_s=want if want is not None else self.plan.cruise_m_s,
+                             mode=mode_name(s.custom_mode), tailwind_m_s=round(self.tailwind_m_s, 1))
 
     async def restore(self) -> None:
         """Cruise again (the flight is over, or pathguard stops). Outside AUTO and GUIDED the mode change
         that took the aircraft there has restored it already (and DO_CHANGE_SPEED would be refused)."""
-        if self.plan.target_m_s is None or not self.sent:
+        if self.limit_m_s is None or not self.sent:
             return
         mode = self.vehicle.state.custom_mode
         by = "mode change"

@@ -174,7 +174,7 @@ class Daemon:
                 self.events.emit("aircraft", **aircraft.__dict__, turn_radius_m=round(aircraft.turn_radius_m(
                     aircraft.airspeed_cruise_m_s), 1), avoid_distance_m=round(self._avoid_distance(
                         aircraft.airspeed_cruise_m_s), 1), max_range_m=cfg.lidar.max_range_m)
-                self.speed = SpeedGovernor(vehicle, cfg, self.events)
+                self.speed = SpeedGovernor(vehicle, cfg, self.events, speedup=self.speedup)
                 plan = self.speed.plan
                 if not plan.protected:  # the event below logs it at info too
                     log.warning("speed_plan", text=plan.describe())

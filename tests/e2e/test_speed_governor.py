@@ -35,3 +35,29 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
         await h.wait_for("speed_restored", timeout=10)
     assert (True, 0) == (summary["completed"], summary["collisions"])
     assert summary["min_clearance_m"] >= 5.0  # seen: 8.0 m (the L1 turn to the temporary TP is not a full-bank one)
+
+
+async def test_a_tailwind_leg_is_flown_slower_and_cruise_comes_back_into_wind(tmp_path):
+    """A 10 m/s aircraft that the sensor protects in still air, in 3.5 m/s from the south: the leg north
+    runs 13.5 m/s over the ground, more than a 40 m LIDAR gives a turn room for. The governor lowers the
+    airspeed there until the groundspeed fits, and gives cruise back on the leg south into the wind."""
+    from pathguard.sim.scenario import WindSpec
+
+    base = load_scenario("no_obstacle")
+    scenario = replace(base, wind=WindSpec(speed_m_s=3.5, from_deg=180.0))
+    async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path) as h:
+        await h.wait_for("speed_limit", timeout=60, predicate=lambda e: e["airspeed_m_s"] < 9.0)
+        # half way up the leg to TP 1 (item 4, after the takeoff's turn back over Home): its speed long gone
+        while not (h.sim.truth.mission_current == 4 and h.sim.truth.n_m > 200.0):
+            await asyncio.sleep(0.02)
+        truth, limited = h.sim.truth, h.of_kind("speed_limit")[-1]
+        assert limited["airspeed_m_s"] < 9.0 and limited["tailwind_m_s"] > 2.5, limited
+        assert abs(limited["airspeed_m_s"] - truth.airspeed_m_s) < 0.6
+        plan = h.of_kind("speed_plan")[0]
+        assert plan["target_m_s"] is None  # in still air cruise is safe: only the wind limits
+        assert truth.groundspeed_m_s < plan["allowed_m_s"] + 0.8
+        restored = await h.wait_for("speed_limit", timeout=60, predicate=lambda e: e["airspeed_m_s"] >= 10.0)
+        assert restored["tailwind_m_s"] < 1.0
+        assert await h.finished(timeout=120)
+        summary = h.write_report()
+    assert (True, 0) == (summary["completed"], summary["collisions"])

@@ -1,0 +1,57 @@
+"""The speed governor's limit in wind: the sensor's range bounds the speed over the ground toward what
+lies ahead, so a tailwind along the track lowers the airspeed flown; into wind the plan holds."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from pathguard.aircraft import Aircraft
+from pathguard.configuration import Config
+from pathguard.decision.speed_governor import USABLE_RANGE, SpeedGovernor
+from pathguard.link.state import VehicleState
+
+CLEARANCE_M = 15.0
+
+
+def governor(aircraft: Aircraft, speedup: float = 1.0) -> SpeedGovernor:
+    return SpeedGovernor(SimpleNamespace(aircraft=aircraft), Config(), events=None, speedup=speedup)
+
+
+def test_a_tailwind_lowers_the_airspeed_so_the_groundspeed_keeps_within_the_sensor():
+    """10 m/s cruise with 45 degrees of bank: the 38 m the sensor gives is just enough in still air. With
+    2 m/s behind, 12 m/s over the ground would need more: the limit is the airspeed whose groundspeed fits,
+    and a turn at that groundspeed is given room by the range. The minimum airspeed bounds it below."""
+    aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=10.0, airspeed_min_m_s=7.0, navl1_period_s=15.0)
+    g = governor(aircraft)
+    range_m = 40.0 * USABLE_RANGE
+    assert g.plan.target_m_s is None and g.limit_for(0.0) is None
+    assert g.limit_for(-3.0) is None  # into wind: cruise
+    assert aircraft.avoid_distance_m(10.0 + 2.0, CLEARANCE_M) > range_m
+    limit = g.limit_for(2.0)
+    assert limit is not None and 7.0 < limit < 10.0
+    assert aircraft.avoid_distance_m(limit + 2.0, CLEARANCE_M) <= range_m
+    assert aircraft.avoid_distance_m(limit + 0.5 + 2.0, CLEARANCE_M) > range_m  # and no slower than a step needs
+    assert 7.0 == g.limit_for(5.0)
+
+
+def test_a_fast_aircraft_keeps_its_plan_into_wind_and_goes_lower_with_wind_behind():
+    aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, navl1_period_s=15.0)
+    g = governor(aircraft)
+    assert g.plan.target_m_s is not None and g.plan.target_m_s < 18.0
+    assert g.plan.target_m_s == g.limit_for(0.0) == g.limit_for(-4.0)
+    assert g.limit_for(3.0) < g.plan.target_m_s
+
+
+def test_the_tailwind_is_groundspeed_less_airspeed_averaged_over_flight_seconds():
+    """At speedup 10, telemetry 0.01 wall seconds apart is 0.1 flight seconds: after 20 flight seconds of 14 m/s
+    over the ground at 10 m/s the estimate is 4 m/s; one gust sample barely moves it."""
+    g = governor(Aircraft(airspeed_min_m_s=7.0), speedup=10.0)
+    for k in range(200):
+        g.observe(VehicleState(t_monotonic=k * 0.01, groundspeed_m_s=14.0, airspeed_m_s=10.0))
+    assert g.tailwind_m_s == pytest.approx(4.0, abs=0.05)
+    g.observe(VehicleState(t_monotonic=2.0, groundspeed_m_s=20.0, airspeed_m_s=10.0))
+    assert g.tailwind_m_s < 4.2
+    g.observe(VehicleState(t_monotonic=2.1, groundspeed_m_s=0.0, airspeed_m_s=0.0))  # on the ground: ignored
+    assert g.tailwind_m_s > 4.0
