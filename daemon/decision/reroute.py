@@ -45,6 +45,18 @@ def layout_axis(position_xy, heading_deg: float, centre_xy, course=None) -> np.n
     return rel / norm if norm > 1e-6 else heading_vector(heading_deg)
 
 
+def away_side(position_xy, axis, centre_xy, radius_m: float) -> Side | None:
+    """The side away from an obstacle the track passes beside: its centre more than its own ``radius_m``
+    off the line along ``axis`` (a unit ENU vector, the track) means that line already misses its body,
+    and turning away clears it sooner than turning across it. None when the track meets its body (a
+    tower on the leg, met by the nose): which way round is the route's to say."""
+    rel = np.asarray(centre_xy, dtype=float) - np.asarray(position_xy, dtype=float)
+    beside = float(rel @ np.array([axis[1], -axis[0]]))  # + right of the track
+    if abs(beside) <= radius_m:
+        return None
+    return "left" if beside > 0 else "right"
+
+
 def temporary_tps(position_xy, heading_deg: float, circle: tuple[float, float, float], side: Side,
                   offset_m: float, face_m: float | None = None, course=None) -> np.ndarray:
     """Two points that take the aircraft past ``circle`` (x, y, inflated radius) on ``side``; the first

@@ -38,6 +38,7 @@ from pathguard.decision.progress import TourProgress
 from pathguard.decision.reflex import Reflex
 from pathguard.decision.reroute import (
     Reroute,
+    away_side,
     heading_vector,
     layout_axis,
     nearest_reachable,
@@ -715,13 +716,15 @@ class DecisionTask:
             # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
             # (a building's next stretch of face, met as the turn swings along it): keep its side
             side = previous.side
-        # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the side
-        # beams which way is open, and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
-        side = side or fan_side(sweep) or open_side(sweep)
+        # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the track
+        # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
+        # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
+        course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
+        side = side or fan_side(sweep) or (away_side(pos, course, (obstacle.x_m, obstacle.y_m), obstacle.radius_m)
+                                           if course is not None else None) or open_side(sweep)
         # the side the detour takes (Table 1's, or toward the TP NN rejoins at, or Home), then its end
         goal_xy = remaining_xy[nearest_reachable(pos, remaining_xy, circle)] if remaining else np.zeros(2)
         circle = self._barrier_end(obstacle, pos, side or side_of(pos, s.heading_deg, goal_xy))
-        course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
         axis = layout_axis(pos, s.heading_deg, (obstacle.x_m, obstacle.y_m), course)
         face_m = float((np.array([obstacle.x_m, obstacle.y_m]) - pos) @ axis) - obstacle.radius_m \
             - self.cfg.avoidance.safety_radius_m

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pathguard.decision.reroute import plan_reroute, side_of, temporary_tps
+from pathguard.decision.reroute import away_side, plan_reroute, side_of, temporary_tps
 
 
 def segment_distance(p, a, b):
@@ -103,3 +103,15 @@ def test_in_a_crosswind_the_detour_is_laid_out_square_to_the_track_not_to_the_cr
     assert beam[0][1] > wall_y  # past the face: the turn toward it crosses the wall
     assert track[0][1] < wall_y - 15.0
     assert track[0][0] - pos[0] >= 60.0  # and still well out to the side taken
+
+
+def test_a_track_that_passes_beside_an_obstacle_turns_away_from_it_and_one_on_it_leaves_the_side_open():
+    """Flying north, a mast 14 m ahead and 12 m to the left (bench avoid seed 5: leaving a TP 25 m from a
+    mast): the track misses its 4 m body, so turning right clears it and turning left crosses it. A tower
+    on the track (figure6's, a metre off the line) says nothing: the route's TP decides."""
+    north = np.array([0.0, 1.0])
+    assert "right" == away_side((0.0, 0.0), north, (-12.0, 14.0), 4.0)
+    assert "left" == away_side((0.0, 0.0), north, (12.0, 14.0), 4.0)
+    assert away_side((0.0, 0.0), north, (1.0, 40.0), 10.0) is None
+    east = np.array([1.0, 0.0])
+    assert "left" == away_side((0.0, 0.0), east, (20.0, -15.0), 4.0)  # right of an east-bound track
