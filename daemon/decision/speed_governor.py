@@ -30,8 +30,10 @@ RETRY_S = 1.0  # wall seconds between attempts when the autopilot refused
 USABLE_RANGE = 0.95  # of the sensor's maximum range: the last metres go to debounce and noise
 TAILWIND_TAU_S = 4.0  # flight seconds the tailwind estimate averages over: a gust passes, a new leg's wind shows
 STEP_M_S = 0.5  # a tailwind moves the limit in these steps, so telemetry's noise does not resend it
-# Less than this is not told from still air: the air's temperature (true over equivalent airspeed) is not known
+# Less than this, or STILL_FRACTION of the true airspeed, is not told from still air: the air's temperature is
+# not known (15 K off ISA is 2.6 % of true airspeed; SITL's air is 6 % over its equivalent airspeed, ISA's 3 %)
 DEADBAND_M_S = 0.5
+STILL_FRACTION = 0.05
 
 
 class SpeedGovernor:
@@ -45,6 +47,7 @@ class SpeedGovernor:
                                           cfg.avoidance.safety_radius_m)
         self.sent = 0
         self.tailwind_m_s = 0.0
+        self.still_air_m_s = DEADBAND_M_S  # a tailwind estimate below this is still air (grows with the airspeed)
         self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)
         self._applied_mode: int | None = None  # the mode in which the limit was last accepted
         self._seen_t: float | None = None
@@ -55,7 +58,7 @@ class SpeedGovernor:
         minimum); None is cruise."""
         p = self.plan
         base = p.target_m_s if p.target_m_s is not None else p.cruise_m_s
-        want = p.allowed_m_s - (tailwind_m_s if tailwind_m_s >= DEADBAND_M_S else 0.0)
+        want = p.allowed_m_s - (tailwind_m_s if tailwind_m_s >= self.still_air_m_s else 0.0)
         if want < base:
             base = max(p.aircraft.airspeed_min_m_s, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
         return None if base >= p.cruise_m_s - 1e-6 else round(base, 1)
@@ -67,6 +70,7 @@ class SpeedGovernor:
                 or s.airspeed_m_s < 0.5 * self.plan.aircraft.airspeed_min_m_s:
             return  # on the ground, or no airspeed: nothing to learn
         tas = s.airspeed_m_s * (eas2tas(s.alt_amsl_m) if math.isfinite(s.alt_amsl_m) else 1.0)
+        self.still_air_m_s = max(DEADBAND_M_S, STILL_FRACTION * tas)
         weight = 1.0 if self._seen_t is None else 1.0 - math.exp(
             -max(0.0, s.t_monotonic - self._seen_t) * self.speedup / TAILWIND_TAU_S)
         self._seen_t = s.t_monotonic

@@ -55,3 +55,14 @@ def test_the_tailwind_is_groundspeed_less_airspeed_averaged_over_flight_seconds(
     assert g.tailwind_m_s < 4.2
     g.observe(VehicleState(t_monotonic=2.1, groundspeed_m_s=0.0, airspeed_m_s=0.0))  # on the ground: ignored
     assert g.tailwind_m_s > 4.0
+
+
+def test_what_the_unknown_temperature_makes_of_still_air_at_speed_is_not_taken_for_a_tailwind():
+    """18 m/s through air 15 K warmer than ISA reads 0.7 m/s more over the ground than the equivalent airspeed
+    scaled by ISA says: still air, so the plan's limit stands; 2 m/s behind is a tailwind and lowers it."""
+    g = governor(Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, navl1_period_s=15.0))
+    for k in range(100):
+        g.observe(VehicleState(t_monotonic=float(k), groundspeed_m_s=18.7, airspeed_m_s=18.0, alt_amsl_m=0.0))
+    assert g.tailwind_m_s == pytest.approx(0.7, abs=0.01)
+    assert g.limit_for(g.tailwind_m_s) == g.plan.target_m_s
+    assert g.limit_for(2.0) < g.plan.target_m_s
