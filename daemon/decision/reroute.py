@@ -47,9 +47,11 @@ def layout_axis(position_xy, heading_deg: float, centre_xy, course=None) -> np.n
 
 def away_side(position_xy, axis, centre_xy, radius_m: float) -> Side | None:
     """The side away from an obstacle the track passes beside: its centre more than its own ``radius_m``
-    off the line along ``axis`` (a unit ENU vector, the track) means that line already misses its body,
-    and turning away clears it sooner than turning across it. None when the track meets its body (a
-    tower on the leg, met by the nose): which way round is the route's to say."""
+    off the line along ``axis`` (a unit ENU vector, the track; None: not known) means that line already
+    misses its body, and turning away clears it sooner than turning across it. None when the track meets
+    its body (a tower on the leg, met by the nose): which way round is the route's to say."""
+    if axis is None:
+        return None
     rel = np.asarray(centre_xy, dtype=float) - np.asarray(position_xy, dtype=float)
     beside = float(rel @ np.array([axis[1], -axis[0]]))  # + right of the track
     if abs(beside) <= radius_m:
@@ -114,18 +116,15 @@ def plan_reroute(position_xy, heading_deg: float, circle: tuple[float, float, fl
     TP would still cross the obstacle. With no TP left the goal is Home (``home_xy``, default the
     origin; ``next_tp`` -1): an obstacle met after the last TP, Home behind, is turned from toward
     Home, not flown round to its far side. ``face_m``, ``course``: see ``temporary_tps``."""
-    if not len(remaining_xy):  # the goal is Home: toward it, and past the obstacle only if it stands between
-        home = np.zeros(2) if home_xy is None else np.asarray(home_xy, dtype=float)
-        side = side or side_of(position_xy, heading_deg, home)
-        temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
-        leg = segments_clear(temp[:1], home[None, :], np.array([circle[:2]]), np.array([circle[2]]))
-        return Reroute(side, temp[:1] if leg.all() else temp, -1)
+    home_only = not len(remaining_xy)  # Home is then the one point to rejoin at
+    goals = np.zeros((1, 2)) if home_xy is None else np.asarray(home_xy, dtype=float).reshape(1, 2)
+    goals = goals if home_only else remaining_xy
     if side is None:
-        next_tp = nearest_reachable(position_xy, remaining_xy, circle)
-        side = side_of(position_xy, heading_deg, remaining_xy[next_tp])
+        next_tp = nearest_reachable(position_xy, goals, circle)
+        side = side_of(position_xy, heading_deg, goals[next_tp])
         temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
     else:
         temp = temporary_tps(position_xy, heading_deg, circle, side, offset_m, face_m, course)
-        next_tp = nearest_reachable(temp[-1], remaining_xy, circle)
-    leg = segments_clear(temp[:1], remaining_xy[next_tp][None, :], np.array([circle[:2]]), np.array([circle[2]]))
-    return Reroute(side, temp[:1] if leg.all() else temp, next_tp)
+        next_tp = nearest_reachable(temp[-1], goals, circle)
+    leg = segments_clear(temp[:1], goals[next_tp][None, :], np.array([circle[:2]]), np.array([circle[2]]))
+    return Reroute(side, temp[:1] if leg.all() else temp, -1 if home_only else next_tp)

@@ -57,14 +57,10 @@ class RouteLegs:
         return np.vstack([self.tps_xy[order], np.zeros((1, 2))]), order
 
     def detour(self, rr: Any, remaining: list[int]) -> list[Leg]:
-        """Temporary TP 1, temporary TP 2 and any detour points from there to the next TP."""
+        """Temporary TP 1, temporary TP 2 and any detour points from there to the next TP (with none left,
+        to Home)."""
         temp = rr.temporary_xy
-        return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], remaining[rr.next_tp])
-
-    def home_detour(self, rr: Any) -> list[Leg]:
-        """With no TP left: the temporary TPs and the detour points from there to Home."""
-        temp = rr.temporary_xy
-        return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], None)
+        return [Leg("temp", tuple(p)) for p in temp] + self.hop(temp[-1], remaining[rr.next_tp] if remaining else None)
 
     def hop(self, from_xy: np.ndarray, tp: int | None) -> list[Leg]:
         """The detour points from ``from_xy`` to TP ``tp`` (None: Home) round every known obstacle (none if

@@ -45,7 +45,6 @@ class SpeedGovernor:
         self.speedup = speedup  # flight seconds per wall second (a simulator run faster than real time)
         self.plan: SpeedPlan = speed_plan(vehicle.aircraft, cfg.lidar.max_range_m * USABLE_RANGE,
                                           cfg.avoidance.safety_radius_m)
-        self.sent = 0
         self.tailwind_m_s = 0.0
         self.still_air_m_s = DEADBAND_M_S  # a tailwind estimate below this is still air (grows with the airspeed)
         self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)
@@ -103,14 +102,13 @@ class SpeedGovernor:
                 await asyncio.sleep(RETRY_S)
                 continue
             self._applied_mode, self.limit_m_s = s.custom_mode, want
-            self.sent += 1
             self.events.emit("speed_limit", airspeed_m_s=want if want is not None else self.plan.cruise_m_s,
                              mode=mode_name(s.custom_mode), tailwind_m_s=round(self.tailwind_m_s, 1))
 
     async def restore(self) -> None:
         """Cruise again (the flight is over, or pathguard stops). Outside AUTO and GUIDED the mode change
         that took the aircraft there has restored it already (and DO_CHANGE_SPEED would be refused)."""
-        if self.limit_m_s is None or not self.sent:
+        if self.limit_m_s is None:
             return
         mode = self.vehicle.state.custom_mode
         by = "mode change"

@@ -720,8 +720,8 @@ class DecisionTask:
         # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
         # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
         course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
-        side = side or fan_side(sweep) or (away_side(pos, course, (obstacle.x_m, obstacle.y_m), obstacle.radius_m)
-                                           if course is not None else None) or open_side(sweep)
+        side = side or fan_side(sweep) or away_side(pos, course, (obstacle.x_m, obstacle.y_m), obstacle.radius_m) \
+            or open_side(sweep)
         # the side the detour takes (Table 1's, or toward the TP NN rejoins at, or Home), then its end
         goal_xy = remaining_xy[nearest_reachable(pos, remaining_xy, circle)] if remaining else np.zeros(2)
         circle = self._barrier_end(obstacle, pos, side or side_of(pos, s.heading_deg, goal_xy))
@@ -747,10 +747,10 @@ class DecisionTask:
         worker_job = None
         try:
             reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell)
-            detour = self.legs.detour(rr, remaining) if remaining else []
+            detour = self.legs.detour(rr, remaining)
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
             worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
-            nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else self.legs.home_detour(rr)
+            nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else detour
             nn_plan = RoutePlan(epoch, "nn", tuple(self.mission.framed(nn_legs, takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
             self.mission.pending, self.mission.pending_try_t = (nn_plan, 1), time.monotonic()
