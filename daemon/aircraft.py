@@ -8,7 +8,9 @@ most 4 zeta^2 v^2 / L1 with L1 = zeta T v / pi (NAVL1_DAMPING zeta, NAVL1_PERIOD
 T v / (4 pi zeta): 35 m at 22 m/s with SITL's T = 15 s where the 65-degree bank limit would give
 23 m (seen on SITL: its tightest turns at 22 m/s, p5/p10 30/37 m). Before the turn bites the
 aircraft flies on for the reaction time (sensing, the command on the wire) and the roll-in (bank
-limit / roll rate).
+limit / roll rate). ArduPlane's stall prevention (STALL_PREVENTION, on by default) caps the bank by the
+airspeed: at AIRSPEED_MIN it allows 25 degrees (seen on SITL's plane at 10 m/s: 25 degrees where L1 asked
+for 33, a 90-degree turn 43 m long), so the slowest speed is not the tightest turn.
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ G_M_S2 = 9.80665
 REACTION_S = 0.2  # reading -> debounced bit -> command acknowledged, with room
 ROLL_RATE_DEG_S = 60.0  # ArduPlane's roll-in at its default roll controller tuning, conservative
 ASSUMED_OBSTACLE_RADIUS_M = 10.0  # a single return says nothing of the obstacle's size: a mast-to-tower guess
+STALL_BANK_FLOOR_DEG = 25.0  # the bank ArduPlane's stall prevention always allows (Plane::update_load_factor)
+SPEED_STEP_M_S = 0.05  # the grid the speed a sensor allows is found on
 
 
 @dataclass(frozen=True)
@@ -32,19 +36,42 @@ class Aircraft:
     airspeed_max_m_s: float = 16.0
     navl1_period_s: float = 17.0  # NAVL1_PERIOD and NAVL1_DAMPING: how tightly AUTO tracks its legs
     navl1_damping: float = 0.75
+    stall_prevention: bool = True  # STALL_PREVENTION: the bank is capped by the airspeed
+
+    def bank_deg(self, speed_m_s: float) -> float:
+        """The bank it may fly at ``speed_m_s``: the bank limit, or less near AIRSPEED_MIN (stall prevention)."""
+        if not self.stall_prevention:
+            return self.bank_limit_deg
+        return stall_bank_limit_deg(speed_m_s, self.airspeed_min_m_s, self.bank_limit_deg)
 
     def turn_radius_m(self, speed_m_s: float) -> float:
         """The tightest turn it flies to a point (``flown_turn_radius_m``)."""
-        return flown_turn_radius_m(speed_m_s, self.bank_limit_deg, self.navl1_period_s, self.navl1_damping)
+        return flown_turn_radius_m(speed_m_s, self.bank_deg(speed_m_s), self.navl1_period_s, self.navl1_damping)
 
     def avoid_distance_m(self, speed_m_s: float, clearance_m: float,
                          obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
-        return avoid_distance_m(speed_m_s, self.bank_limit_deg, clearance_m, obstacle_radius_m,
+        return avoid_distance_m(speed_m_s, self.bank_deg(speed_m_s), clearance_m, obstacle_radius_m,
                                 radius_m=self.turn_radius_m(speed_m_s))
 
     def max_speed_for_range(self, range_m: float, clearance_m: float,
                             obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
         return _fastest(range_m, lambda v: self.avoid_distance_m(v, clearance_m, obstacle_radius_m))
+
+    def tightest_speed_m_s(self, clearance_m: float, obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
+        """The airspeed in [AIRSPEED_MIN, AIRSPEED_CRUISE] whose turn needs the least distance: slower than it,
+        stall prevention takes more bank away than the speed gives back."""
+        lo, hi = self.airspeed_min_m_s, max(self.airspeed_min_m_s, self.airspeed_cruise_m_s)
+        grid = [lo + i * SPEED_STEP_M_S for i in range(int((hi - lo) / SPEED_STEP_M_S) + 1)]
+        return min(grid, key=lambda v: (round(self.avoid_distance_m(v, clearance_m, obstacle_radius_m), 6), v))
+
+
+def stall_bank_limit_deg(airspeed_m_s: float, airspeed_min_m_s: float, bank_limit_deg: float) -> float:
+    """ArduPlane's stall prevention: a bank's load factor 1/sqrt(cos bank) may not exceed airspeed / AIRSPEED_MIN,
+    and 25 degrees is always allowed (``Plane::update_load_factor``)."""
+    ratio = airspeed_m_s / max(airspeed_min_m_s, 1.0)
+    if ratio <= 1.0:
+        return min(bank_limit_deg, STALL_BANK_FLOOR_DEG)
+    return min(bank_limit_deg, max(STALL_BANK_FLOOR_DEG, math.degrees(math.acos(1.0 / (ratio * ratio)))))
 
 
 def turn_radius_m(speed_m_s: float, bank_deg: float) -> float:
@@ -89,10 +116,13 @@ def max_speed_for_range(range_m: float, bank_deg: float, clearance_m: float,
 
 
 def _fastest(range_m: float, distance_at) -> float:
-    if distance_at(0.1) > range_m:
+    """The highest speed whose distance fits ``range_m`` (0 if none). The distance grows with speed but for
+    stall prevention's dip near AIRSPEED_MIN, so a coarse scan finds the last fit and a bisection refines it."""
+    fits = [v for v in (0.1 + SPEED_STEP_M_S * 20 * i for i in range(200)) if distance_at(v) <= range_m]
+    if not fits:
         return 0.0
-    lo, hi = 0.1, 200.0
-    for _ in range(60):  # the distance a turn needs grows with speed: bisect
+    lo, hi = fits[-1], fits[-1] + SPEED_STEP_M_S * 20
+    for _ in range(40):
         mid = 0.5 * (lo + hi)
         if distance_at(mid) <= range_m:
             lo = mid
@@ -110,6 +140,7 @@ class SpeedPlan:
     clearance_m: float
     allowed_m_s: float  # the fastest at which an obstacle first seen at range_m can be turned from
     target_m_s: float | None  # airspeed to fly instead of cruise (never below the aircraft's minimum)
+    tightest_m_s: float = 0.0  # the airspeed of the shortest turn: no limit goes below it
 
     @property
     def cruise_m_s(self) -> float:
@@ -133,7 +164,10 @@ class SpeedPlan:
         if self.target_m_s is None:
             return f"{head}: cruise is safe"
         if not self.protected:
-            return (f"{head}: even the aircraft's minimum {self.target_m_s:g} m/s needs "
+            v = self.target_m_s  # slower than the speed of the shortest turn, stall prevention takes bank away
+            slowest = f"the aircraft's minimum {v:g} m/s" if v <= a.airspeed_min_m_s + 1e-6 else \
+                f"{v:g} m/s, the speed of its shortest turn,"
+            return (f"{head}: even {slowest} needs "
                     f"{a.avoid_distance_m(self.target_m_s, self.clearance_m):.0f} m; flying at it")
         return f"{head}: flying at {self.target_m_s:.1f} m/s"
 
@@ -141,7 +175,10 @@ class SpeedPlan:
 def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedPlan:
     """How fast to fly so the sensor's range is enough to turn away from what it sees."""
     allowed = aircraft.max_speed_for_range(range_m, clearance_m)
+    tightest = aircraft.tightest_speed_m_s(clearance_m)
     target = None
     if aircraft.airspeed_cruise_m_s > allowed:
-        target = max(aircraft.airspeed_min_m_s, math.floor(allowed * 10.0) / 10.0)  # 0.1 m/s, rounded down
-    return SpeedPlan(aircraft, range_m, clearance_m, allowed, target)
+        # 0.1 m/s, rounded down; where no speed is protected, the one whose turn is shortest
+        fits = allowed >= aircraft.airspeed_min_m_s and aircraft.avoid_distance_m(tightest, clearance_m) <= range_m
+        target = max(aircraft.airspeed_min_m_s, math.floor((allowed if fits else tightest) * 10.0) / 10.0)
+    return SpeedPlan(aircraft, range_m, clearance_m, allowed, target, tightest)

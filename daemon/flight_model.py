@@ -13,6 +13,8 @@ import math
 import random
 from dataclasses import dataclass
 
+from pathguard.aircraft import stall_bank_limit_deg
+
 G_M_S2 = 9.80665
 ROLL_RATE_MAX_RAD_S = math.radians(90.0)
 ROLL_TAU_S = 0.25
@@ -74,6 +76,7 @@ class Limits:
     sink_m_s: float
     airspeed_min_m_s: float
     airspeed_max_m_s: float
+    stall_prevention: bool = False  # STALL_PREVENTION: the bank is capped by the airspeed (aircraft.py)
 
 
 @dataclass(frozen=True)
@@ -120,7 +123,11 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     if state.on_ground:
         _step_ground(state, demand, limits, dt)
         return
-    bank_cmd = max(-limits.bank_rad, min(limits.bank_rad, demand.bank_rad))
+    bank_max = limits.bank_rad
+    if limits.stall_prevention:
+        bank_max = math.radians(stall_bank_limit_deg(state.airspeed_m_s, limits.airspeed_min_m_s,
+                                                     math.degrees(bank_max)))
+    bank_cmd = max(-bank_max, min(bank_max, demand.bank_rad))
     droll = (bank_cmd - state.roll_rad) * min(1.0, dt / ROLL_TAU_S)
     max_droll = ROLL_RATE_MAX_RAD_S * dt
     state.roll_rad += max(-max_droll, min(max_droll, droll))

@@ -1,6 +1,10 @@
 """The reflex: Table 1's manoeuvre on the wire the moment a sweep shows the heading blocked.
 
-``guided`` actuation repositions (GUIDED) to the reroute's first temporary TP or climbs there;
+``guided`` actuation repositions (GUIDED) to the reroute's first temporary TP or climbs there. GUIDED
+flies a reposition as a loiter round the point (Plane::update_loiter, never a straight leg): with the
+default WP_LOITER_RAD (80 m on SITL's plane) a point 90 m off to the side is already on the circle and
+the aircraft hardly banks (seen on SITL: 1.3 degrees for 0.7 s), so the reposition asks for the
+aircraft's own tightest circle, turning the way the point lies;
 ``rc_override`` holds Table 1's surface deflections for REFLEX_S (throttle as a change on the
 throttle flown). Its latency counts from the reading to the moment the command's bytes left for
 the autopilot; nothing else (event writing, NN planning) runs before they have left, for at most
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -67,12 +72,24 @@ class Reflex:
                 await asyncio.wait_for(started.wait(), REFLEX_S)
                 return
             lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
+            radius, ccw = self._circle(target_xy)
             self.mission.guided()
-            await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m))
+            await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m), loiter_radius_m=radius, ccw=ccw)
         finally:
             sent = self.vehicle.sent_monotonic(name)
             if sent is not None and sent >= t_call:
                 self.latencies.append(sent - t_reading)
+
+    def _circle(self, target_xy: np.ndarray) -> tuple[float | None, bool]:
+        """The loiter circle of a reposition: the tightest turn at the airspeed flown, counter-clockwise when
+        the point lies left of the course (None, False: WP_LOITER_RAD when the state is not known)."""
+        s = self.vehicle.state
+        if not all(math.isfinite(v) for v in (s.e_m, s.n_m, s.course_deg, s.airspeed_m_s)):
+            return None, False
+        c = math.radians(s.course_deg)
+        de, dn = float(target_xy[0]) - s.e_m, float(target_xy[1]) - s.n_m
+        left = math.sin(c) * dn - math.cos(c) * de > 0.0  # course x (point - here) in ENU, clockwise course
+        return round(self.vehicle.aircraft.turn_radius_m(max(s.airspeed_m_s, 1.0)), 1), left
 
     async def _hold(self, cmd: SurfaceCommand, started: asyncio.Event) -> None:
         async with self.vehicle.surface_override(cmd, REFLEX_S):

@@ -53,13 +53,14 @@ class SpeedGovernor:
 
     def limit_for(self, tailwind_m_s: float) -> float | None:
         """The airspeed to fly with ``tailwind_m_s`` along the track: the plan's, or lower so that the
-        groundspeed stays within what the sensor allows (in STEP_M_S steps, never below the aircraft's
-        minimum); None is cruise."""
+        groundspeed stays within what the sensor allows (in STEP_M_S steps, never below the speed of the
+        shortest turn: slower, stall prevention takes bank away); None is cruise."""
         p = self.plan
         base = p.target_m_s if p.target_m_s is not None else p.cruise_m_s
         want = p.allowed_m_s - (tailwind_m_s if tailwind_m_s >= self.still_air_m_s else 0.0)
         if want < base:
-            base = max(p.aircraft.airspeed_min_m_s, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
+            floor = max(p.aircraft.airspeed_min_m_s, min(base, math.ceil(p.tightest_m_s * 10.0 - 1e-6) / 10.0))
+            base = max(floor, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
         return None if base >= p.cruise_m_s - 1e-6 else round(base, 1)
 
     def observe(self, s: Any) -> None:

@@ -706,18 +706,20 @@ class Vehicle:
         what it does not answer keeps the value read before (or the default)."""
         a = self.aircraft
         # Asked all at once: each is answered on its own, and one the firmware lacks costs its timeout once.
-        bank, cruise, low, high, period, damping = await asyncio.gather(
+        bank, cruise, low, high, period, damping, stall = await asyncio.gather(
             self._param_either("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01),
             self._param_either("AIRSPEED_CRUISE", "TRIM_ARSPD_CM", 0.01),
             self._param_either("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0),
             self._param_either("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0),
-            self.read_param("NAVL1_PERIOD", 0.6), self.read_param("NAVL1_DAMPING", 0.6))
+            self.read_param("NAVL1_PERIOD", 0.6), self.read_param("NAVL1_DAMPING", 0.6),
+            self.read_param("STALL_PREVENTION", 0.6))
         self.aircraft = Aircraft(bank_limit_deg=bank if bank and 0 < bank < 90 else a.bank_limit_deg,
                                  airspeed_cruise_m_s=cruise if cruise and cruise > 0 else a.airspeed_cruise_m_s,
                                  airspeed_min_m_s=low if low and low > 0 else a.airspeed_min_m_s,
                                  airspeed_max_m_s=high if high and high > 0 else a.airspeed_max_m_s,
                                  navl1_period_s=period if period and period > 0 else a.navl1_period_s,
-                                 navl1_damping=damping if damping and damping > 0 else a.navl1_damping)
+                                 navl1_damping=damping if damping and damping > 0 else a.navl1_damping,
+                                 stall_prevention=bool(stall) if stall is not None else a.stall_prevention)
         log.info("aircraft", **self.aircraft.__dict__)
         return self.aircraft
 

@@ -38,6 +38,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("AIRSPEED_MIN", 7.0, _I16, "m/s, minimum airspeed"),
     ParamSpec("AIRSPEED_MAX", 16.0, _I16, "m/s, maximum airspeed"),
     ParamSpec("ROLL_LIMIT_DEG", 45.0, _F, "deg, bank limit"),
+    ParamSpec("STALL_PREVENTION", 1, _I8, "bank capped by airspeed near AIRSPEED_MIN (25 deg at it)"),
     ParamSpec("PTCH_LIM_MAX_DEG", 20.0, _F, "deg, pitch-up limit"),
     ParamSpec("PTCH_LIM_MIN_DEG", -25.0, _F, "deg, pitch-down limit"),
     ParamSpec("TECS_CLMB_MAX", 3.0, _F, "m/s, maximum climb rate"),

@@ -245,16 +245,19 @@ class Vehicle:
         return True
 
     def reposition(self, lat_deg: float, lon_deg: float, alt_rel_m: float | None, ccw: bool,
-                   change_mode: bool) -> bool:
+                   change_mode: bool, radius_m: float = 0.0) -> bool:
         """MAV_CMD_DO_REPOSITION / guided MISSION_ITEM (current=2): accepted with the CHANGE_MODE
-        flag or while already in GUIDED (GCS_MAVLINK_Plane::handle_command_int_do_reposition)."""
+        flag or while already in GUIDED (GCS_MAVLINK_Plane::handle_command_int_do_reposition); a radius
+        over 1 m is the circle flown round the point (ModeGuided::set_radius_and_direction), else
+        WP_LOITER_RAD (Plane::update_loiter)."""
         if not (change_mode or self.mode == Mode.GUIDED):
             return False
         en = self.frame.en(lat_deg, lon_deg)
         alt = self.state.u_m if alt_rel_m is None else alt_rel_m
         if self.mode != Mode.GUIDED:
             self.set_mode(Mode.GUIDED)
-        self.guided = self._circle_at((float(en[0]), float(en[1])), alt, clockwise=not ccw)
+        self.guided = self._circle_at((float(en[0]), float(en[1])), alt, clockwise=not ccw,
+                                      radius_m=radius_m if radius_m > 1.0 else None)
         return True
 
     def change_altitude(self, alt_rel_m: float) -> None:
@@ -296,9 +299,10 @@ class Vehicle:
         p = self.params
         if self._taking_off():
             return Limits(math.radians(p["ROLL_LIMIT_DEG"]), self.takeoff_climb_m_s, p["TECS_SINK_MAX"],
-                          p["AIRSPEED_MIN"], max(p["AIRSPEED_MAX"], self.takeoff_airspeed_m_s))
+                          p["AIRSPEED_MIN"], max(p["AIRSPEED_MAX"], self.takeoff_airspeed_m_s),
+                          bool(p["STALL_PREVENTION"]))
         return Limits(math.radians(p["ROLL_LIMIT_DEG"]), p["TECS_CLMB_MAX"], p["TECS_SINK_MAX"],
-                      p["AIRSPEED_MIN"], p["AIRSPEED_MAX"])
+                      p["AIRSPEED_MIN"], p["AIRSPEED_MAX"], bool(p["STALL_PREVENTION"]))
 
     def _taking_off(self) -> bool:
         return self.mode in (Mode.AUTO, Mode.TAKEOFF) and self.nav.kind == "takeoff"
@@ -541,10 +545,12 @@ class Vehicle:
             self.text(SEV_INFO, "Mission complete, changing mode to RTL")
             self.set_mode(Mode.RTL, "mission_end")
 
-    def _circle_at(self, en: tuple[float, float], alt: float, clockwise: bool | None = None) -> NavTarget:
+    def _circle_at(self, en: tuple[float, float], alt: float, clockwise: bool | None = None,
+                   radius_m: float | None = None) -> NavTarget:
         rad = self.params["WP_LOITER_RAD"]
         cw = rad >= 0 if clockwise is None else clockwise
-        return NavTarget("loiter", en, (self.state.e_m, self.state.n_m), alt, abs(rad), cw)
+        return NavTarget("loiter", en, (self.state.e_m, self.state.n_m), alt,
+                         abs(rad) if radius_m is None else radius_m, cw)
 
     def _loiter_here(self) -> None:
         self.loiter = self._circle_at((self.state.e_m, self.state.n_m), self.state.u_m)

@@ -25,8 +25,8 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
         assert await h.finished(timeout=150)
         summary = h.write_report()
         plan = h.of_kind("speed_plan")[0]
-        aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0,
-                            navl1_period_s=scenario.vehicle.navl1_period_s)
+        aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, airspeed_max_m_s=22.0,
+                            navl1_period_s=scenario.vehicle.navl1_period_s)  # as read from the autopilot
         expected = aircraft.max_speed_for_range(0.95 * 40.0, 15.0)
         assert int(expected * 10) / 10 == plan["target_m_s"]
         assert aircraft.avoid_distance_m(18.0, 15.0) > 40.0

@@ -105,3 +105,21 @@ def test_the_simulated_guidance_flies_the_l1_circle():
     p = np.array(pts)
     radius = float(np.mean(np.hypot(*(p - p.mean(axis=0)).T)))
     assert l1_turn_radius_m(22.0, 15.0, 0.75) / TURN_EFFICIENCY == pytest.approx(radius, rel=0.01)
+
+
+def test_stall_prevention_makes_the_tightest_turn_faster_than_the_minimum_airspeed():
+    """SITL's plane (ROLL_LIMIT_DEG 65, AIRSPEED_MIN 10, NAVL1_PERIOD 15): at 10 m/s stall prevention allows
+    25 degrees, a wider turn than at 11 m/s (34 degrees); the sensor's speed is the faster one, and no
+    slower than the tightest (flown on SITL: a tower met 38 m ahead passed by 9.6 m at 10 m/s, 14.1 at 11)."""
+    from pathguard.aircraft import Aircraft, speed_plan, stall_bank_limit_deg
+
+    assert 25.0 == stall_bank_limit_deg(10.0, 10.0, 65.0) == stall_bank_limit_deg(8.0, 10.0, 65.0)
+    assert math.degrees(math.acos(1 / 1.1**2)) == pytest.approx(stall_bank_limit_deg(11.0, 10.0, 65.0))
+    assert 65.0 == stall_bank_limit_deg(22.0, 10.0, 65.0)
+    sitl = Aircraft(65.0, 22.0, 10.0, 30.0, 15.0, 0.75)
+    assert sitl.turn_radius_m(10.0) > sitl.turn_radius_m(11.0)
+    assert Aircraft(65.0, 22.0, 10.0, 30.0, 15.0, 0.75, stall_prevention=False).turn_radius_m(10.0) < \
+        sitl.turn_radius_m(11.0)
+    plan = speed_plan(sitl, 38.0, 15.0)
+    assert plan.target_m_s is not None and 10.5 < plan.tightest_m_s <= plan.target_m_s < 12.0
+    assert sitl.avoid_distance_m(plan.target_m_s, 15.0) <= 38.0 < sitl.avoid_distance_m(10.0 + 0.5, 15.0)

@@ -222,3 +222,39 @@ def test_a_leg_whose_finish_line_is_behind_starts_where_the_aircraft_is():
     """Plane::set_next_WP: already past the next waypoint's finish line, the leg is tracked from here."""
     assert flight.leg_start((0.0, 85.0), (0.0, 100.0), (5.0, 90.0)) == (0.0, 85.0)
     assert flight.leg_start((0.0, 85.0), (0.0, 100.0), (5.0, 190.0)) == (0.0, 100.0)
+
+
+def test_stall_prevention_caps_the_bank_near_the_minimum_airspeed():
+    """ArduPlane's Plane::update_load_factor: at AIRSPEED_MIN a 60-degree demand is flown at 25 degrees, at
+    1.3 times it at acos(1/1.3^2) = 53.7 degrees, and without stall prevention at the bank limit."""
+    def steady_bank(speed: float, stall_prevention: bool) -> float:
+        limits = Limits(math.radians(65.0), 3.0, 4.0, 10.0, 30.0, stall_prevention)
+        st = airborne(speed)
+        for _ in range(1000):
+            flight.step(st, Demand(math.radians(60.0), 0.0, speed), limits, (0.0, 0.0), 0.02)
+        return math.degrees(st.roll_rad)
+
+    assert 25.0 == pytest.approx(steady_bank(10.0, True), abs=0.01)
+    assert math.degrees(math.acos(1 / 1.3**2)) == pytest.approx(steady_bank(13.0, True), abs=0.3)
+    assert 60.0 == pytest.approx(steady_bank(10.0, False), abs=0.01)
+
+
+def test_a_reposition_circles_the_point_at_the_radius_it_asks_for():
+    """DO_REPOSITION's param3 over 1 m is the circle GUIDED flies round the point
+    (ModeGuided::set_radius_and_direction); 0 leaves WP_LOITER_RAD (Plane::update_loiter). L1's loiter
+    flies a little outside the circle (within 8 m, as the MAVSDK test of the default one)."""
+    def flown_radius(radius: float) -> float:
+        v = _flying_auto([(400.0, 0.0)])
+        v.set_mode(Mode.AUTO)
+        lat, lon, _ = (float(c) for c in v.frame.to_geodetic(np.array([200.0, 300.0, 0.0])))
+        assert v.reposition(lat, lon, 100.0, ccw=False, change_mode=True, radius_m=radius)
+        pts = []
+        for k in range(6000):
+            v.step(0.05, now_wall=0.0)
+            if k >= 4000:
+                pts.append((v.state.e_m - 200.0, v.state.n_m - 300.0))
+        return float(np.median(np.hypot(*np.array(pts).T)))
+
+    default = Params()["WP_LOITER_RAD"]
+    tight, wide = flown_radius(25.0), flown_radius(0.0)
+    assert 25.0 <= tight < 25.0 + 8.0 and default <= wide < default + 8.0

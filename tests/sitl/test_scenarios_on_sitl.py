@@ -32,7 +32,7 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
     scenario = load_scenario(name)
     async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SPEEDUP, vehicle=vehicle) as sitl:
         async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path, autopilot_url=sitl.url,
-                              config=config) as h:
+                              config=config, scenario_aircraft=vehicle) as h:
             wall0, sim0 = time.monotonic(), sitl.sim_time_s()
             finished = await h.finished()
             rate = (sitl.sim_time_s() - sim0) / (time.monotonic() - wall0)
