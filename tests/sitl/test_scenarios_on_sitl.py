@@ -68,15 +68,20 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
         assert [f"TP{i}" for i in expect.order] == summary["tps_visited"]
 
 
-async def test_a_tower_on_a_crabbed_leg_is_passed_by_arduplanes_own_plane(sitl_binary, tmp_path):
-    """SITL's own plane.parm (22 m/s, slowed to what the 40 m LIDAR protects) in 5 m/s of crosswind: the pointer
-    aims head along the track, so head meets the tower near the sensor's range, and the aircraft passes it by
-    10 m or more (measured 13.8-18.3 m; on the nose it was seen at 17 m and hit)."""
-    summary, h, _texts = await fly_on_sitl("layouts/crosswind_tower", sitl_binary, tmp_path, vehicle=False)
+@pytest.mark.parametrize("name", ["crosswind_tower", "staggered_towers", "mast_near_tp"])
+async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(name, sitl_binary, tmp_path):
+    """SITL's own plane.parm (22 m/s, slowed to the 11.1 m/s the 40 m LIDAR protects; stall prevention leaves
+    it 34 degrees of bank there, 25 at its 10 m/s minimum) passes each tower by 10 m or more: a tower on a leg
+    flown crabbed in 5 m/s of crosswind (head aims along the track, so it meets the tower near the sensor's
+    range), three staggered on one leg, a mast 35 m short of a TP. Before the speed left stall prevention
+    its bank and the reposition asked for the aircraft's own circle: 8.6, 4.2 and 8.5 m."""
+    summary, h, _texts = await fly_on_sitl(f"layouts/{name}", sitl_binary, tmp_path, vehicle=False)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert summary["tps_planned"] == len(summary["tps_visited"])
     first = h.of_kind("obstacle")[0]
     assert ("head", True) == (first["sector"], first["range_m"] > 30.0), first
+    plan = h.of_kind("speed_plan")[0]
+    assert 10.0 < plan["target_m_s"] < 12.0, plan  # above AIRSPEED_MIN, as read from plane.parm
     assert summary["min_clearance_m"] >= 10.0, summary
 
 
