@@ -10,7 +10,9 @@ The fixed-wing section flies each tour through ArduPlane's guidance (``planning.
 limit, acceptance radius and finish line) at several airspeeds and reports the predicted flown
 length against the Euclidean one: what the tour costs an aircraft that cannot turn on the spot;
 then the same tour improved for that flight (``planning.flown_order``, ``FLOWN_BUDGET_S`` each) and
-flown again, with the TPs each flight passes outside the acceptance radius.
+flown again, with the TPs each flight passes outside the acceptance radius. Beside them the Dubins
+TSP anchor (``planning.dubins``: the same tour improved for paths of the turn radius, headings chosen
+from eight per point): its Dubins length, and the flight ArduPlane's guidance makes of that order.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 
 from pathguard.commands import common
 from pathguard.planning import nearest_neighbour, plan_route
+from pathguard.planning.dubins import improve_order
 from pathguard.planning.flown import FlyingModel, predict_flown
 from pathguard.planning.flown_order import refine_flown
 from pathguard.planning.problem import distance_matrix
@@ -230,16 +233,20 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
                                       should_stop=deadline_stop(budget_s, None))
                 search_ms = (time.perf_counter() - t0) * 1e3
                 after = predict_flown(xy[better.path], ACCEPT_M, model)
+                dubins, dubins_m = improve_order(xy, [*route.order, route.order[0]], model.turn_radius_m(),
+                                                 budget_s=budget_s)
+                dubins_flown = predict_flown(xy[dubins], ACCEPT_M, model).length_m
                 rows.append((route.length_m, flown.length_m, flown.passed, after.length_m, after.passed, route.ms,
-                             search_ms, predict_ms))
-            euclid, length, passed, searched, passed_after, plan_ms, search_ms, predict_ms = (
+                             search_ms, predict_ms, dubins_m, dubins_flown))
+            euclid, length, passed, searched, passed_after, plan_ms, search_ms, predict_ms, dubins_m, dubins_flown = (
                 statistics.median(col) for col in zip(*rows, strict=True))
             out.append({"layout": layout, "n": n, "airspeed_m_s": v, "turn_radius_m": round(model.turn_radius_m(), 1),
                         "tour": "sga_default", "euclidean_m": round(euclid, 1), "flown_m": round(length, 1),
                         "flown_over_euclidean": round(length / euclid, 3), "passed": passed,
                         "flown_search_m": round(searched, 1),
                         "flown_search_gain_pct": round(100.0 * (1.0 - searched / length), 2),
-                        "flown_search_passed": passed_after, "plan_ms": round(plan_ms, 1),
+                        "flown_search_passed": passed_after, "dubins_m": round(dubins_m, 1),
+                        "dubins_order_flown_m": round(dubins_flown, 1), "plan_ms": round(plan_ms, 1),
                         "flown_search_ms": round(search_ms, 1), "predict_ms": round(predict_ms, 1), "seeds": seeds})
     return out
 

@@ -127,21 +127,25 @@ class _Search:
         return [p[k + 1] for k in np.argsort(-around, kind="stable") if around[k] > WASTE_M]
 
     def candidates(self, v: int, w: int) -> list[tuple[list[int], int, int]]:
-        """Moves that put ``v`` next to ``w``: Or-opt after and before it, and the 2-opt reversal."""
-        p = self.path
-        i, j = p.index(v), p.index(w)
-        out = []
-        rest = p[:i] + p[i + 1:]
-        k = rest.index(w)
-        for new in ([*rest[:k + 1], v, *rest[k + 1:]], [*rest[:k], v, *rest[k:]]):
-            changed = [q for q in range(len(new)) if new[q] != p[q]]
-            if changed:
-                out.append((new, changed[0], changed[-1]))
-        if j > i + 1:
-            out.append((p[:i + 1] + p[i + 1:j + 1][::-1] + p[j + 1:], i + 1, j))
-        elif j < i - 1:
-            out.append((p[:j] + p[j:i][::-1] + p[i:], j, i - 1))
-        return out
+        return neighbour_moves(self.path, v, w)
+
+
+def neighbour_moves(p: list[int], v: int, w: int) -> list[tuple[list[int], int, int]]:
+    """Moves of path ``p`` that put ``v`` next to ``w``: Or-opt after and before it, and the 2-opt reversal;
+    each with the first and last position it changed."""
+    i, j = p.index(v), p.index(w)
+    out = []
+    rest = p[:i] + p[i + 1:]
+    k = rest.index(w)
+    for new in ([*rest[:k + 1], v, *rest[k + 1:]], [*rest[:k], v, *rest[k:]]):
+        changed = [q for q in range(len(new)) if new[q] != p[q]]
+        if changed:
+            out.append((new, changed[0], changed[-1]))
+    if j > i + 1:
+        out.append((p[:i + 1] + p[i + 1:j + 1][::-1] + p[j + 1:], i + 1, j))
+    elif j < i - 1:
+        out.append((p[:j] + p[j:i][::-1] + p[i:], j, i - 1))
+    return out
 
 
 def near_lists(xy: np.ndarray, count: int = NEAR) -> list[list[int]]:
