@@ -3,8 +3,8 @@
 The aircraft turns at heading rate k·g·tan(bank)/V, k = turn_efficiency(airspeed) as measured on ArduPlane SITL's
 plane (a coordinated turn has k = 1), so a steady bank gives the turn radius r = V²/(k·g·tan(bank)).
 Bank follows its demand with a rate limit and a short lag, climb rate and airspeed follow theirs
-within the TECS climb/sink and airspeed limits, and wind adds to the air-relative velocity. Pure
-arithmetic: deterministic for a given seed.
+within the TECS climb/sink and airspeed limits (the bank also within stall prevention's, when the limits
+ask for it), and wind adds to the air-relative velocity. Pure arithmetic: deterministic for a given seed.
 """
 
 from __future__ import annotations

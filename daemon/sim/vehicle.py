@@ -6,7 +6,10 @@ Behaviour follows ArduPlane where pathguard touches it (sources named at each ru
   items) and, at the end, "Mission complete, changing mode to RTL" (Plane::exit_mission_callback).
 - A waypoint is complete inside its acceptance radius (param2, else WP_RADIUS) or once past the
   line through it perpendicular to the leg (Plane::verify_nav_wp, past_interval_finish_line).
-- GUIDED, LOITER and RTL circle their target at WP_LOITER_RAD (Plane::update_loiter).
+- GUIDED, LOITER and RTL circle their target at WP_LOITER_RAD (Plane::update_loiter); a DO_REPOSITION
+  with a radius (param3 over 1 m) circles its point at that (ModeGuided::set_radius_and_direction).
+- The bank is capped by the airspeed near AIRSPEED_MIN, 25 degrees at it, when STALL_PREVENTION is set
+  (Plane::update_load_factor).
 - RC input (RC_CHANNELS_OVERRIDE) drives FBWA/STABILIZE/MANUAL directly (mode_fbwa.cpp:
   bank = roll·ROLL_LIMIT, pitch from the pitch stick) and is mixed into AUTO/GUIDED/LOITER/RTL
   when STICK_MIXING = 1 (Plane::stabilize_stick_mixing_fbw); throttle above half nudges the
