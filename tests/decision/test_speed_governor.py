@@ -66,3 +66,14 @@ def test_what_the_unknown_temperature_makes_of_still_air_at_speed_is_not_taken_f
     assert g.tailwind_m_s == pytest.approx(0.7, abs=0.01)
     assert g.limit_for(g.tailwind_m_s) == g.plan.target_m_s
     assert g.limit_for(2.0) < g.plan.target_m_s
+
+
+def test_a_tailwind_never_slows_the_aircraft_below_the_speed_of_its_shortest_turn():
+    """SITL's plane (65 degrees, AIRSPEED_MIN 10, NAVL1_PERIOD 15): flown at 11.1 m/s, stall prevention leaves
+    it 34 degrees of bank, at 10 m/s only 25. Slower in a tailwind its turn would need more room, not less:
+    the limit holds at the shortest turn's speed, never AIRSPEED_MIN."""
+    aircraft = Aircraft(65.0, 22.0, 10.0, 30.0, 15.0, 0.75)
+    g = governor(aircraft)
+    assert 11.0 <= g.plan.tightest_m_s <= g.plan.target_m_s == g.limit_for(0.0)
+    assert g.limit_for(3.0) >= g.plan.tightest_m_s > aircraft.airspeed_min_m_s  # not 10 m/s (checked: without
+    # the floor the 3 m/s behind takes it there)
