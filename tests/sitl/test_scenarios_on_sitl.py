@@ -21,17 +21,19 @@ from pathguard.testing import ArduPlaneSitl, SimHarness
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
+# With nothing to avoid the daemon's reaction time does not matter: SITL kept 22x beside it (checked the same way)
+SURVEY_SPEEDUP = 22.0
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
 
 
-async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True, config: Config | None = None
-                      ) -> tuple[dict, SimHarness, ArduPlaneSitl]:
+async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True, config: Config | None = None,
+                      speedup: float = SPEEDUP) -> tuple[dict, SimHarness, ArduPlaneSitl]:
     """``vehicle=False``: SITL's own plane.parm (22 m/s) instead of the scenario's [vehicle]."""
     scenario = load_scenario(name)
-    async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=SPEEDUP, vehicle=vehicle) as sitl:
-        async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path, autopilot_url=sitl.url,
+    async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=speedup, vehicle=vehicle) as sitl:
+        async with SimHarness(scenario, speedup=speedup, out_dir=tmp_path, autopilot_url=sitl.url,
                               config=config, scenario_aircraft=vehicle) as h:
             wall0, sim0 = time.monotonic(), sitl.sim_time_s()
             finished = await h.finished()
@@ -39,7 +41,7 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
             summary = h.write_report()
         texts = list(sitl.statustexts)
     assert finished, (tmp_path / "events.jsonl").read_text()[-3000:]
-    assert rate >= HONEST_FRACTION * SPEEDUP, f"SITL ran at {rate:.1f}x, the daemon assumed {SPEEDUP:g}x"
+    assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
     return summary, h, texts
 
 
@@ -96,7 +98,8 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     # Half the default search before takeoff (5 of 10 s): the same kind of tour, flown and predicted alike.
     config = Config()
     config = replace(config, planner=replace(config.planner, flown_search_s=5.0))
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config,
+                                           speedup=SURVEY_SPEEDUP)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
