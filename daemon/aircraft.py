@@ -23,7 +23,8 @@ REACTION_S = 0.2  # reading -> debounced bit -> command acknowledged, with room
 ROLL_RATE_DEG_S = 60.0  # ArduPlane's roll-in at its default roll controller tuning, conservative
 ASSUMED_OBSTACLE_RADIUS_M = 10.0  # a single return says nothing of the obstacle's size: a mast-to-tower guess
 STALL_BANK_FLOOR_DEG = 25.0  # the bank ArduPlane's stall prevention always allows (Plane::update_load_factor)
-SPEED_STEP_M_S = 0.05  # the grid the speed a sensor allows is found on
+SPEED_STEP_M_S = 0.05  # the grid the speed of the shortest turn is found on
+SCAN_STEP_M_S = 1.0  # the coarse scan for the fastest speed a range allows, refined by bisection
 
 
 @dataclass(frozen=True)
@@ -118,10 +119,10 @@ def max_speed_for_range(range_m: float, bank_deg: float, clearance_m: float,
 def _fastest(range_m: float, distance_at) -> float:
     """The highest speed whose distance fits ``range_m`` (0 if none). The distance grows with speed but for
     stall prevention's dip near AIRSPEED_MIN, so a coarse scan finds the last fit and a bisection refines it."""
-    fits = [v for v in (0.1 + SPEED_STEP_M_S * 20 * i for i in range(200)) if distance_at(v) <= range_m]
+    fits = [v for v in (0.1 + SCAN_STEP_M_S * i for i in range(200)) if distance_at(v) <= range_m]
     if not fits:
         return 0.0
-    lo, hi = fits[-1], fits[-1] + SPEED_STEP_M_S * 20
+    lo, hi = fits[-1], fits[-1] + SCAN_STEP_M_S
     for _ in range(40):
         mid = 0.5 * (lo + hi)
         if distance_at(mid) <= range_m:
@@ -145,6 +146,13 @@ class SpeedPlan:
     @property
     def cruise_m_s(self) -> float:
         return self.aircraft.airspeed_cruise_m_s
+
+    @property
+    def floor_m_s(self) -> float:
+        """The slowest a limit may go (0.1 m/s steps): the shortest turn's speed, at least AIRSPEED_MIN, at most
+        the plan's own speed."""
+        own = self.target_m_s if self.target_m_s is not None else self.cruise_m_s
+        return max(self.aircraft.airspeed_min_m_s, min(own, math.ceil(self.tightest_m_s * 10.0 - 1e-6) / 10.0))
 
     @property
     def bank_deg(self) -> float:
@@ -178,7 +186,7 @@ def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedP
     tightest = aircraft.tightest_speed_m_s(clearance_m)
     target = None
     if aircraft.airspeed_cruise_m_s > allowed:
-        # 0.1 m/s, rounded down; where no speed is protected, the one whose turn is shortest
-        fits = allowed >= aircraft.airspeed_min_m_s and aircraft.avoid_distance_m(tightest, clearance_m) <= range_m
+        # 0.1 m/s, rounded down; where no speed from AIRSPEED_MIN up is protected, the one whose turn is shortest
+        fits = allowed >= aircraft.airspeed_min_m_s
         target = max(aircraft.airspeed_min_m_s, math.floor((allowed if fits else tightest) * 10.0) / 10.0)
     return SpeedPlan(aircraft, range_m, clearance_m, allowed, target, tightest)

@@ -24,6 +24,7 @@ import numpy as np
 
 from pathguard.configuration import Config
 from pathguard.decision.mission_owner import MissionOwner
+from pathguard.decision.reroute import side_of
 from pathguard.decision.table import Row
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
 
@@ -86,9 +87,7 @@ class Reflex:
         s = self.vehicle.state
         if not all(math.isfinite(v) for v in (s.e_m, s.n_m, s.course_deg, s.airspeed_m_s)):
             return None, False
-        c = math.radians(s.course_deg)
-        de, dn = float(target_xy[0]) - s.e_m, float(target_xy[1]) - s.n_m
-        left = math.sin(c) * dn - math.cos(c) * de > 0.0  # course x (point - here) in ENU, clockwise course
+        left = side_of((s.e_m, s.n_m), s.course_deg, target_xy) == "left"
         return round(self.vehicle.aircraft.turn_radius_m(max(s.airspeed_m_s, 1.0)), 1), left
 
     async def _hold(self, cmd: SurfaceCommand, started: asyncio.Event) -> None:

@@ -59,8 +59,7 @@ class SpeedGovernor:
         base = p.target_m_s if p.target_m_s is not None else p.cruise_m_s
         want = p.allowed_m_s - (tailwind_m_s if tailwind_m_s >= self.still_air_m_s else 0.0)
         if want < base:
-            floor = max(p.aircraft.airspeed_min_m_s, min(base, math.ceil(p.tightest_m_s * 10.0 - 1e-6) / 10.0))
-            base = max(floor, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
+            base = max(p.floor_m_s, min(base, math.floor(want / STEP_M_S) * STEP_M_S))
         return None if base >= p.cruise_m_s - 1e-6 else round(base, 1)
 
     def observe(self, s: Any) -> None:

@@ -103,8 +103,7 @@ def dubins_length(x0, y0, h0, x1, y1, h1, radius_m: float) -> np.ndarray:
 
 def dubins_path(start: tuple[float, float, float], end: tuple[float, float, float], radius_m: float) -> DubinsPath:
     """The shortest path between two poses: its word and the length of each piece."""
-    d, a, b = _normalised(*start, *end, radius_m)
-    pieces = _pieces(np.asarray(d), np.asarray(a), np.asarray(b))
+    pieces = _pieces(*_normalised(*start, *end, radius_m))
     k = int(np.nanargmin(pieces.sum(axis=1)))
     return DubinsPath(WORDS[k], tuple(float(v) * radius_m for v in pieces[k]))
 
@@ -120,11 +119,11 @@ def sample_path(start: tuple[float, float, float], path: DubinsPath, radius_m: f
         for _ in range(n):
             if letter == "S":
                 x, y = x + ds * math.cos(h), y + ds * math.sin(h)
-            else:
-                turn = (1.0 if letter == "L" else -1.0) * ds / radius_m
-                cx, cy = x - math.sin(h) * radius_m * np.sign(turn), y + math.cos(h) * radius_m * np.sign(turn)
-                h += turn
-                x, y = cx + math.sin(h) * radius_m * np.sign(turn), cy - math.cos(h) * radius_m * np.sign(turn)
+            else:  # round the arc's centre, radius_m to the left (L) or the right (R)
+                r = radius_m if letter == "L" else -radius_m
+                cx, cy = x - r * math.sin(h), y + r * math.cos(h)
+                h += ds / r
+                x, y = cx + r * math.sin(h), cy - r * math.cos(h)
             out.append((x, y, h))
     return np.array(out)
 

@@ -656,7 +656,7 @@ class SimAutopilot:
             return mavlink.MAV_RESULT_DENIED
         flags = int(params[1]) if math.isfinite(params[1]) else 0
         ccw = math.isfinite(params[3]) and params[3] != 0
-        radius = params[2] if math.isfinite(params[2]) and params[2] > 0 else 0.0
+        radius = params[2] if math.isfinite(params[2]) else 0.0
         ok = self._vehicle.reposition(lat, lon, self._rel_alt(params[6], frame), ccw,
                                       bool(flags & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE), radius)
         return mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED
