@@ -1173,6 +1173,7 @@ class Vehicle:
                     last = UploadResult(False, "mismatch", len(want), attempt, upload_ms, verify_ms,
                                         mismatches=tuple(diffs))
             elif res in _REJECTIONS or self._mission_nack is not None:
+                await self._await_mission_nack()
                 reason = res.name
                 if self._mission_nack is not None:
                     entry = mavlink.enums["MAV_MISSION_RESULT"].get(self._mission_nack)
@@ -1189,6 +1190,13 @@ class Vehicle:
             if attempt < self.cfg.upload_retries:
                 await asyncio.sleep(0.2 * 2 ** (attempt - 1))
         return last
+
+    async def _await_mission_nack(self, wait_s: float = 0.5) -> None:
+        """MAVSDK's rejection and our parse of the MISSION_ACK behind it reach the loop by two threads, in
+        either order: give the ACK a moment, so the reason named is the autopilot's own."""
+        deadline = time.monotonic() + wait_s
+        while self._mission_nack is None and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
 
     async def _fall_back(self, failed: tuple[MissionItem, ...]) -> bool:
         """After a failed upload: put the last verified mission back; LOITER if AUTO would fly garbage."""

@@ -170,7 +170,9 @@ async def test_reposition_then_back_to_auto_at_item_k(rig: Rig) -> None:
     state = await v.wait_for(lambda s: s.mission_current == 3, 3.0, "mission item 3")
     assert (PlaneMode.AUTO, 3) == (state.custom_mode, state.mission_current)
     if rig.sim is not None:
-        assert (PlaneMode.AUTO, 3) == (rig.sim.truth.mode, rig.sim.truth.mission_current)
+        # The heartbeat is sent as the command lands; the truth is published at the next physics step.
+        assert await rig.sim.async_wait_until(lambda t: (t.mode, t.mission_current) == (PlaneMode.AUTO, 3), 1.0), \
+            (rig.sim.truth.mode, rig.sim.truth.mission_current)
 
 
 async def test_mode_change_made_elsewhere_shows_in_state(sim_rig: Rig) -> None:

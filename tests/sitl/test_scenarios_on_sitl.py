@@ -21,8 +21,6 @@ from pathguard.testing import ArduPlaneSitl, SimHarness
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
-# With nothing to avoid the daemon's reaction time does not matter: SITL kept 22x beside it (checked the same way)
-SURVEY_SPEEDUP = 22.0
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
@@ -102,13 +100,12 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     # Half the default search before takeoff (5 of 10 s): the same kind of tour, flown and predicted alike.
     config = Config()
     config = replace(config, planner=replace(config.planner, flown_search_s=5.0))
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config,
-                                           speedup=SURVEY_SPEEDUP)
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
     predicted = summary["predicted"]
-    assert abs(predicted["difference_pct"]) <= 5.0
+    assert abs(predicted["difference_pct"]) <= 5.0, predicted
     # The SGA's polyline tour (either way round), flown by the same prediction from its first TP to its last.
     tps = h.daemon.decision.tps_xy
     xy = np.vstack([np.zeros((1, 2)), tps])
