@@ -27,6 +27,9 @@ def pilot_line(e: dict[str, Any]) -> str | None:
             return f"reroute {e.get('side')} to {e.get('next_tp')}"
         case "climb":
             return f"climb {_m(e.get('gain_m'))}"
+        case "tp_aim_moved":
+            return (f"{e.get('tp')} lies {_m(e.get('tp_clearance_m'))} from obstacle {e.get('obstacle')}: "
+                    f"flown to a point {_m(e.get('aim_clearance_m'))} from it, {_m(e.get('moved_m'))} off the TP")
         case "sga_active":
             return "replanned route active"
         case "replan":

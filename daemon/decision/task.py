@@ -134,7 +134,7 @@ class DecisionTask:
         self.autostart = autostart
         self.table = DecisionTable(cfg.avoidance.table)
         self.obstacles = ObstacleMap(ttl_s=cfg.avoidance.obstacle_ttl_s)
-        self.legs = RouteLegs(cfg, self.tps_xy, self.obstacles, events)
+        self.legs = RouteLegs(cfg, self.tps_xy, self.obstacles, events, self.labels)
         self.mission = MissionOwner(cfg, vehicle, events)  # the only one that changes the mission on board
         self.lidar_failsafe = LidarFailsafe(cfg, self.mission, vehicle, events, reading_clock)
         self.initial_plan: RoutePlan | None = None
@@ -310,7 +310,7 @@ class DecisionTask:
             return  # a pilot flies: pathguard waits for AUTO, as after any takeover
         if s.custom_mode == PlaneMode.GUIDED and self._detour_in_force(state):
             self._detour = {**state["detour"], "epoch": self.epoch}  # still the turn in force, should this run die too
-            await self._resume_route("adopted GUIDED detour", self._detour_flown_on(state["detour"]))
+            await self._resume_route("adopted GUIDED turn", self._detour_flown_on(state["detour"]))
         elif plan is None or blocked or s.custom_mode == PlaneMode.GUIDED:
             await self._resume_route("adopted " + ("GUIDED detour" if s.custom_mode == PlaneMode.GUIDED
                                                    else "route blocked" if blocked else "unknown mission"))
@@ -499,7 +499,8 @@ class DecisionTask:
             return False
         if self.manoeuvre is None and not ids - self._answered and not urgent:
             route = np.vstack([self._position(s), self.plan.route_xy(s.mission_current or 1)])
-            if not route_blocked(route, self.legs.circles(self.tps_xy), margin_m=self.cfg.avoidance.safety_radius_m):
+            circles = self.legs.circles(self.legs.aims())
+            if not route_blocked(route, circles, margin_m=self.cfg.avoidance.safety_radius_m):
                 return False  # the route in force already passes it
         self._start_flow(row, ids, sweep, s)
         return True
@@ -707,7 +708,7 @@ class DecisionTask:
         if obstacle is None:
             return
         remaining = self.remaining
-        remaining_xy = self.tps_xy[remaining]
+        remaining_xy = self.legs.aims()[remaining]
         circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
         side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None

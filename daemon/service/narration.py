@@ -29,6 +29,9 @@ def narration(event: dict[str, Any]) -> str | None:
             return f"pathguard: reroute {event['side']} to {event['next_tp']}"
         case "climb":
             return f"pathguard: climb {event['gain_m']:.0f} m"
+        case "tp_aim_moved":
+            return (f"pathguard: {event['tp']} {event['tp_clearance_m']:.0f} m from obstacle, "
+                    f"passing {event['aim_clearance_m']:.0f} m off")
         case "sga_active":
             return "pathguard: replanned route active"
         case "stand_down":

@@ -46,17 +46,44 @@ def test_the_hop_to_the_tp_goes_round_the_obstacle_and_a_clear_leg_has_none() ->
     assert [] == legs.hop(np.array([300.0, 200.0]), 2)  # nothing between: straight there
 
 
-def test_a_tp_inside_an_obstacles_margin_narrows_it_and_one_nearly_inside_is_reported_once() -> None:
+def test_a_point_inside_an_obstacles_margin_narrows_it_never_below_the_obstacle_and_is_reported_once() -> None:
+    """The aircraft (or Home) in a keep-out narrows it so a route can start there, down to the body at most."""
     legs, events = with_obstacles((0.0, 380.0, 10.0), (300.0, 200.0, 10.0))
-    (near_tp, other) = legs.circles(TPS)
-    assert near_tp[2] < 20.0 - 1.0 + 1e-9  # shrunk to leave TP1 (20 m away) outside
+    (near_point, other) = legs.circles(TPS)
+    assert near_point[2] < 20.0 - 1.0 + 1e-9  # shrunk to leave the point (20 m away) outside
     cfg = Config()
     assert other[2] == 10.0 + cfg.avoidance.safety_radius_m + cfg.mission.acceptance_radius_m
-    assert [] == events.of_kind("point_inside_obstacle")  # 10 m of margin left round TP1: not reported
+    assert [] == events.of_kind("point_inside_obstacle")  # 10 m of margin left round it: not reported
     close, events = with_obstacles((0.0, 388.0, 10.0))
     close.circles(TPS)
     close.circles(TPS)
     assert 1 == len(events.of_kind("point_inside_obstacle"))
+    inside, _ = with_obstacles((0.0, 395.0, 10.0))  # the point within the obstacle's own body
+    assert 10.0 == inside.circles(TPS)[0][2]
+
+
+def test_a_tp_inside_a_keep_out_is_flown_to_the_nearest_point_outside_it_and_told_once() -> None:
+    cfg = Config()
+    keep = 10.0 + cfg.avoidance.safety_radius_m + cfg.mission.acceptance_radius_m
+    legs, events = with_obstacles((0.0, 380.0, 10.0))  # TP1 (0, 400) 10 m from the edge
+    aims = legs.aims()
+    assert np.allclose(aims[0], [0.0, 380.0 + keep + 1.0])  # straight out, as close as the margin allows
+    assert np.array_equal(aims[1:], TPS[1:])
+    legs.aims()
+    (told,) = events.of_kind("tp_aim_moved")
+    assert ("TP1", 1, 10.0, keep + 1.0 - 10.0) == (told["tp"], told["obstacle"], told["tp_clearance_m"],
+                                                   told["aim_clearance_m"])
+    assert abs(told["moved_m"] - (keep + 1.0 - 20.0)) < 0.05
+    # Two keep-outs overlapping over the TP: the aim is outside both, the nearest such point.
+    pair, _ = with_obstacles((-15.0, 395.0, 10.0), (15.0, 395.0, 10.0))
+    aim = pair.aims()[0]
+    assert min(np.hypot(aim[0] - x, aim[1] - 395.0) for x in (-15.0, 15.0)) >= keep + 1.0 - 1e-6
+    assert np.hypot(*(aim - TPS[0])) < keep + 5.0
+    # The hop to that TP ends at its aim and keeps the obstacle's margin all the way.
+    start = np.array([0.0, 200.0])
+    hop = legs.hop(start, 0)
+    path = np.vstack([start, [leg.xy for leg in hop], aims[0]]) if hop else np.vstack([start, aims[0]])
+    assert clearance(path, 0.0, 380.0) >= 10.0 + cfg.avoidance.safety_radius_m - 0.5
 
 
 def test_nearest_neighbour_on_flies_the_committed_tp_first() -> None:

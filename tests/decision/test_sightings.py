@@ -127,7 +127,7 @@ def test_a_mapped_obstacle_on_the_track_ahead_is_found_within_reach() -> None:
     # The left beam looks 45 degrees off the nose: the track turned north-west runs into what it mapped.
     north_west = np.array([-1.0, 1.0]) / np.sqrt(2.0)
     found = rig.sightings.on_track(NORTH, north_west, 100.0, set())
-    assert found is not None and found[0].id == o.id and 0.0 < found[1] < 60.0
+    assert found is not None and found[0].id == o.id and 0.0 < found[1] <= 60.0 + 1e-9  # its edge: the hit itself
     assert rig.sightings.on_track(NORTH, north_west, 100.0, {o.id}) is None  # answered already
     assert rig.sightings.on_track(NORTH, north_west, 20.0, set()) is None  # beyond the block distance
     assert 1 == rig.epoch and ["obstacle"] == rig.held

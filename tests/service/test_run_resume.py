@@ -1,6 +1,7 @@
 """Crash-only service: `pathguard run` SIGKILLed in flight and started again, as systemd would, carries
-the flight on. figure6 against the built-in autopilot, killed in cruise, right after the reflex of
-a reroute, and in the middle of an upload: the flight ends at Home with every TP passed exactly
+the flight on. right_turn (a tower on the first leg, turned round to the right) against the built-in
+autopilot and ArduPlane SITL, killed in cruise, right after the reflex of a reroute, and in the middle
+of an upload: the flight ends at Home with every TP passed exactly
 once, no new takeoff, and every restart adopting the flight instead of starting it."""
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from .run_kit import (
     write_config,
 )
 
-SCENARIO = REPO / "config" / "scenarios" / "figure6.toml"
+SCENARIO = REPO / "config" / "scenarios" / "right_turn.toml"
 SPEEDUP = 5.0
 SITL_SPEEDUP = 5.0  # SITL keeps 5x beside three daemon processes' start-ups on 2 cores
 HOME_PASS = 3  # the mission item flying back over Home after the takeoff (1 NAV_TAKEOFF, 2 the turn point)
@@ -85,7 +86,7 @@ def _wait(predicate, timeout_s: float, what: str, run) -> None:
 
 
 def fly_with_kills(tmp_path: Path, url: str, track: Track, kill_points: list) -> list[list[dict]]:
-    """`pathguard run` on figure6, SIGKILLed at each kill point in turn and started again (as
+    """`pathguard run` on the scenario, SIGKILLed at each kill point in turn and started again (as
     systemd's Restart= would); the last run flies to the end. The events of every run."""
     config = write_config(tmp_path, f'[lidar]\nworld = "{SCENARIO}"\n',
                           mission=scenario_mission_file(tmp_path, SCENARIO), service="start_mission = true")
@@ -188,17 +189,17 @@ def test_sigkills_in_flight_and_restarts_finish_the_flight(tmp_path: Path) -> No
     assert "state_plan" == adopted[0]["how"], adopted
     assert "GUIDED" == adopted[1]["mode"] and any(e["kind"] == "resume_route" for e in runs_events[2]), adopted
     # Killed the instant the reflex was on the wire: the obstacle it turned for, and the turn, were on disk
-    # before it; the restart flies that turn on to the TP it committed to (TP 11), not back round the tower.
+    # before it; the restart flies that turn on to the TP it committed to (TP 1), not back round the tower.
     assert adopted[1]["obstacles"] >= 1, adopted
     resumed = next(e for e in runs_events[2] if e["kind"] == "resume_route")
-    assert "TP 11" == resumed["order"][0], resumed
+    assert ("adopted GUIDED turn", "TP 1") == (resumed["reason"], resumed["order"][0]), resumed
     upload_kill_flown_on(runs_events)
 
 
 @pytest.mark.sitl
 @pytest.mark.timeout(420)
 def test_sigkills_in_flight_on_arduplane_sitl_finish_the_flight(tmp_path: Path, sitl_binary) -> None:
-    """Real ArduPlane SITL (figure6's Home, heading and aircraft), SIGKILLed in cruise, right after a
+    """Real ArduPlane SITL (the scenario's Home, heading and aircraft), SIGKILLed in cruise, right after a
     reroute's reflex put it in GUIDED, and in the middle of the upload the restarted daemon makes (seen
     on the wire by a relay between the two): each restart adopts the flight and the last one finishes it."""
     from pathguard.geodesy import LocalFrame
