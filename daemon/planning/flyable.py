@@ -11,7 +11,9 @@ out to the next TP, the shortest flight among those. Waypoints are never moved o
 guide points added (``point_index`` -1, the planner's detour points).
 
 A keep-out is narrowed to leave every point the route must take outside it (1 m short of the
-nearest), as the planner's circles are: a TP inside an obstacle's margin can only be passed that close.
+nearest, never below the obstacle), as the planner's circles are; the daemon flies a TP inside one to
+its aim outside it (``decision.route_legs``). What the lead (the detour already flying) does is not the
+route's conflict: the route after it is checked.
 """
 
 from __future__ import annotations
@@ -76,9 +78,11 @@ class _Flight:
 
 
 def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np.ndarray,
-         pose: np.ndarray | None = None, max_m: float = math.inf) -> _Flight:
+         pose: np.ndarray | None = None, max_m: float = math.inf, lead_end: int = 0) -> _Flight:
     """Fly ``points`` from the first (the aircraft, or the route's first point), or from ``pose`` (e, n,
-    heading CCW from east) where the first was taken in a longer flight; ``max_m`` of it at most."""
+    heading CCW from east) where the first was taken in a longer flight; ``max_m`` of it at most. Until
+    waypoint ``lead_end`` is taken the flight is the lead's (the detour already flying, not the route's to
+    change): where it goes then is no conflict of the route's."""
     if len(points) < 2:  # nothing to fly
         return _Flight(math.inf, -1, -1, math.inf, points[-1] if len(points) else np.zeros(2), 0.0,
                        np.zeros(len(points)), np.zeros((len(points), 3)))
@@ -95,6 +99,9 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     for j in np.flatnonzero(gap[0] < 0.0):  # the aircraft is in that keep-out now: leaving it is no conflict
         out = np.flatnonzero(gap[:, j] >= 0.0)
         gap[: out[0] if len(out) else len(gap), j] = np.inf
+    if lead_end > 0:
+        end = float(pred.taken_m[lead_end]) if lead_end < len(pred.taken_m) else math.nan
+        gap[cumulative_m(track) <= np.nan_to_num(end, nan=math.inf)] = np.inf
     inside = np.flatnonzero((gap < 0.0).any(axis=1))
     margin = float(gap.min())
     if not len(inside):
@@ -159,7 +166,8 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
         pts = np.vstack([prefix, r])
         return pts[:_within(pts, check.horizon_m)]
 
-    best, guides = _fly(flown(route), check, b, keep_out), 0
+    lead_end = off - 1 if len(check.lead_xy) else 0
+    best, guides = _fly(flown(route), check, b, keep_out, lead_end=lead_end), 0
     while best.obstacle >= 0 and guides < check.max_guides and time.perf_counter() < deadline:
         at = best.target - off  # the route's waypoint being flown to when the track went in
         if at < 0 or best.target < 1:
@@ -195,6 +203,6 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
         if chosen is None or chosen[1] <= best.conflict_m:
             break  # nothing flies further clear than what is there
         route, index = chosen[0], np.insert(index, chosen[2], -1)
-        best = _fly(flown(route), check, b, keep_out)  # the whole horizon again, past the TP
+        best = _fly(flown(route), check, b, keep_out, lead_end=lead_end)  # the whole horizon again, past the TP
         guides += 1
     return Flyable(route, index, guides, best.margin_m, best.obstacle >= 0)

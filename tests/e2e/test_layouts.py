@@ -5,16 +5,24 @@ from __future__ import annotations
 from pathguard.testing import SimHarness
 
 
-async def test_a_climb_that_cuts_off_a_reroute_upload_still_ends_at_home(tmp_path):
-    """A mast 35 m short of TP1: leaving TP1 the aircraft meets it again, turns, and climbs mid-reroute.
-    The climb ends on a verified mission (the one on board, or the plan in force uploaded again), not
-    circling in GUIDED: every TP is visited and the aircraft comes home, with no error on the way."""
+async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passed_by_the_margin(tmp_path):
+    """A mast 35 m short of TP1: mapped as it comes up on the nose, it puts TP1 inside its keep-out. TP1 is
+    told and flown to its aim (the nearest point outside every keep-out) instead of to the mast's edge, the
+    aircraft passes the mast by the safety radius, and the flight ends on a verified mission at Home with
+    every TP visited and no error on the way."""
+    from pathguard.configuration import Config
+
+    cfg = Config()
     async with SimHarness("layouts/mast_near_tp", speedup=25, out_dir=tmp_path) as h:
         assert await h.finished(timeout=120)
         summary = h.summary()
     assert summary["home_reached"] and summary["tps_planned"] == len(summary["tps_visited"]), summary
+    assert 0 == summary["collisions"] and summary["min_clearance_m"] >= cfg.avoidance.safety_radius_m, summary
     assert not h.of_kind("error"), h.of_kind("error")[:3]
     assert h.of_kind("decision") and h.of_kind("reroute")
+    (aim,) = [e for e in h.of_kind("tp_aim_moved") if e["tp"] == "TP1"]
+    margin = cfg.avoidance.safety_radius_m + cfg.mission.acceptance_radius_m
+    assert aim["tp_clearance_m"] < margin <= aim["aim_clearance_m"], aim
 
 
 async def test_a_tower_mapped_beside_one_leg_moves_the_next_leg_before_the_nose_meets_it(tmp_path):

@@ -71,13 +71,33 @@ def test_a_route_that_flies_clear_is_left_as_it_is():
 
 
 def test_the_lead_already_flying_is_not_changed():
-    """A temporary TP (the NN detour in force) whose own leg crosses the keep-out: not the route's to change."""
+    """A temporary TP (the NN detour in force) whose own leg crosses the keep-out: not the route's to change,
+    nor the route's conflict (the route after it flies clear)."""
     xy, index = _route(np.array([400.0, 160.0]))
     check = RouteCheck(X8, ACCEPT_M, SAFETY_M, start_xy=(-60.0, 0.0), start_heading_rad=0.0,
                        lead_xy=((60.0, 0.0),), budget_s=2.0)
     got = make_flyable(xy, index, [MAST], check)
-    assert got.conflict and got.guides == 0
-    assert np.array_equal(got.waypoints_xy, xy)
+    assert not got.conflict
+    # the route's own points are kept in order; guide points may be added after the lead, never before it
+    assert got.point_index[got.point_index >= 0].tolist() == index[index >= 0].tolist()
+    assert np.array_equal(got.waypoints_xy[0], xy[0])
+
+
+def test_a_hairpin_after_a_lead_that_crosses_the_keep_out_still_gets_its_guide_points():
+    """The lead (flying in the keep-out, 8 m from the mast's edge) does not hide the route's own hairpin at A
+    after it: the route is still checked and guided clear."""
+    xy, index = _route()
+    start, lead, heading = (-40.0, 10.0), ((40.0, -60.0),), -0.8
+    got = make_flyable(xy, index, [MAST], RouteCheck(X8, ACCEPT_M, SAFETY_M, start_xy=start, start_heading_rad=heading,
+                                                     lead_xy=lead, budget_s=2.0))
+    assert got.guides >= 1 and not got.conflict
+    pred = predict_flown(np.vstack([start, *lead, got.waypoints_xy]), ACCEPT_M, X8, start_heading_rad=heading,
+                         dt_s=0.05, track_every_s=0.05)
+    track = pred.track_xy[:, :2]
+    edge = np.hypot(*(track - np.array(MAST[:2])).T) - MAST[2]
+    flown = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(track, axis=0).T))])
+    assert edge[flown <= pred.taken_m[1]].min() < SAFETY_M  # the lead is in the keep-out
+    assert edge[flown > pred.taken_m[1]].min() > SAFETY_M - 3.0  # the route after it keeps the margin
 
 
 def test_at_22_m_s_what_the_check_passes_flies_clear():
