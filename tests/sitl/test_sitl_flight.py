@@ -107,6 +107,9 @@ def test_narration_names_what_the_daemon_does():
     assert "pathguard: obstacle head 20 m" == narration({"kind": "obstacle", "sector": "head", "range_m": 19.8})
     assert "pathguard: reroute left to TP11" == narration({"kind": "reroute", "side": "left", "next_tp": "TP11"})
     assert "pathguard: home, 11 TPs visited" == narration({"kind": "home_reached", "tps_visited": 11})
+    assert "pathguard: TP1 17 m from obstacle, passing 31 m off" == narration(
+        {"kind": "tp_aim_moved", "tp": "TP1", "obstacle": 1, "tp_clearance_m": 17.0, "aim_clearance_m": 31.0,
+         "moved_m": 14.0})
     assert narration({"kind": "upload", "verified": True}) is None
 
 
