@@ -56,7 +56,9 @@ async def test_a_tailwind_leg_is_flown_slower_and_cruise_comes_back_into_wind(tm
         plan = h.of_kind("speed_plan")[0]
         assert plan["target_m_s"] is None  # in still air cruise is safe: only the wind limits
         assert truth.groundspeed_m_s < plan["allowed_m_s"] + 0.8
-        restored = await h.wait_for("speed_limit", timeout=60, predicate=lambda e: e["airspeed_m_s"] >= 10.0)
+        # cruise given back after the leg north (the takeoff's full-throttle run has its own limits before it)
+        restored = await h.wait_for("speed_limit", timeout=60,
+                                    predicate=lambda e: e["airspeed_m_s"] >= 10.0 and e["t_s"] > limited["t_s"])
         assert restored["tailwind_m_s"] < 1.0
         assert await h.finished(timeout=120)
         summary = h.write_report()
