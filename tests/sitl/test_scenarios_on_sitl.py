@@ -87,6 +87,8 @@ async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(na
     plan = h.of_kind("speed_plan")[0]
     assert 10.0 < plan["target_m_s"] < 12.0, plan  # above AIRSPEED_MIN, as read from plane.parm
     assert summary["min_clearance_m"] >= least_m, summary
+    if name == "mast_near_tp":  # its TP inside the mast's keep-out: flown to its aim
+        assert [e["tp"] for e in h.of_kind("tp_aim_moved")] == ["TP1"], h.of_kind("tp_aim_moved")
 
 
 async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path):
