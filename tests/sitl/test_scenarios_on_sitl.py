@@ -9,7 +9,6 @@ decision, the TP the reroute diverts to, the order flown) must hold on ArduPlane
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -99,10 +98,10 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     from pathguard.planning import plan_route
     from pathguard.planning.flown import predict_flown, predicted_m
 
-    # Half the default search before takeoff (5 of 10 s): the same kind of tour, flown and predicted alike.
-    config = Config()
-    config = replace(config, planner=replace(config.planner, flown_search_s=5.0))
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
+    # The default search before takeoff (10 s of wall time, in the niced worker beside SITL). A tour searched
+    # less is predicted less well: with 1 s (3-4 moves) SITL flies it 5.4-5.6 % longer than predicted, and
+    # 5 s on a loaded machine flew 5.1 and 5.8 % over.
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=Config())
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
