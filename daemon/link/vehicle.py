@@ -159,6 +159,7 @@ class Vehicle:
         self._reached_count = 0  # MISSION_ITEM_REACHED messages: the same seq twice is two events
         self._last_request_seq: int | None = None
         self._mission_nack: int | None = None
+        self._mission_nacked = asyncio.Event()  # set with _mission_nack: a rejection waits on it
         self._frame: LocalFrame | None = None
         self._t0 = time.monotonic()
         self._closed = False
@@ -438,6 +439,7 @@ class Vehicle:
         if (self._from_autopilot(msg) and msg.target_system == self.cfg.system_id
                 and msg.type != mavlink.MAV_MISSION_ACCEPTED):
             self._mission_nack = msg.type
+            self._mission_nacked.set()
 
     def _on_read_back(self, msg: Any) -> None:
         rb = self._reading_back
@@ -1145,6 +1147,7 @@ class Vehicle:
                 continue
             self.mission_on_vehicle_verified = False
             self._mission_nack = None
+            self._mission_nacked.clear()
             self._last_request_seq = None
             watchdog = self._apply_timeouts(len(want))
             t0 = time.monotonic()
@@ -1194,9 +1197,8 @@ class Vehicle:
     async def _await_mission_nack(self, wait_s: float = 0.5) -> None:
         """MAVSDK's rejection and our parse of the MISSION_ACK behind it reach the loop by two threads, in
         either order: give the ACK a moment, so the reason named is the autopilot's own."""
-        deadline = time.monotonic() + wait_s
-        while self._mission_nack is None and time.monotonic() < deadline:
-            await asyncio.sleep(0.01)
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._mission_nacked.wait(), wait_s)
 
     async def _fall_back(self, failed: tuple[MissionItem, ...]) -> bool:
         """After a failed upload: put the last verified mission back; LOITER if AUTO would fly garbage."""
