@@ -78,7 +78,11 @@ async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(na
     flown crabbed in 5 m/s of crosswind (head aims along the track, so it meets the tower near the sensor's
     range), three staggered on one leg, a mast 35 m short of a TP. Before the speed left stall prevention
     its bank and the reposition asked for the aircraft's own circle: 8.6, 4.2 and 8.5 m."""
-    summary, h, _texts = await fly_on_sitl(f"layouts/{name}", sitl_binary, tmp_path, vehicle=False)
+    # mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs; the reflex's GUIDED entry drops the speed limit
+    # until the governor sees the mode, and 15x makes that wall-clock lag 1.5 times the flight time it is at
+    # 10x: 12.8 m/s in the turn instead of 11.1); at 10x 14.3-16.5 m over four: flown at 10x
+    speedup = 10.0 if name == "mast_near_tp" else SPEEDUP
+    summary, h, _texts = await fly_on_sitl(f"layouts/{name}", sitl_binary, tmp_path, vehicle=False, speedup=speedup)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert summary["tps_planned"] == len(summary["tps_visited"])
     first = h.of_kind("obstacle")[0]
