@@ -112,13 +112,10 @@ class _Search:
         cost = self.cost_of(flight)
         if cost >= self.cost - GAIN_M:
             return False
-        self.take(new, flight, cost)
-        return True
-
-    def take(self, new: list[int], flight: FlownPrediction, cost: float) -> None:
         self.path, self.flight, self.cost = new, flight, cost
         self._windows.clear()
         self.moves += 1
+        return True
 
     def wasted_first(self) -> list[int]:
         """The inner points, those whose legs the flight stretches most over the polyline first."""
@@ -167,14 +164,8 @@ def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: 
     fixed = {0, len(path) - 1}
     near = near_lists(xy)
     if path[0] == path[-1] and len(path) > 3:
-        # A closed tour flown the other way round turns the other way at every TP: another flight. Within
-        # GAIN_M of each other (a mirror-symmetric tour) the way round is the one whose first TP has the lower
-        # index, whichever way the SGA's deadline left it: the same mission plans the same.
-        rev = path[::-1]
-        flight = search.fly(rev)
-        cost = search.cost_of(flight)
-        if cost < search.cost - GAIN_M or (cost <= search.cost + GAIN_M and rev[1] < path[1]):
-            search.take(rev, flight, cost)
+        # A closed tour flown the other way round turns the other way at every TP: another flight.
+        search.try_whole(path[::-1])
     for _ in range(max_rounds):
         kept = search.moves
         for v in search.wasted_first():

@@ -91,14 +91,3 @@ def test_a_price_on_passed_tps_makes_the_search_fly_within_their_radius():
     assert overflying.prediction.passed < length_only.prediction.passed
     assert overflying.prediction.length_m > length_only.prediction.length_m
     assert overflying.cost_m == pytest.approx(overflying.prediction.length_m + loop_m * overflying.prediction.passed)
-
-
-def test_a_mirror_symmetric_tour_is_flown_the_same_way_round_whichever_way_it_was_given():
-    """Home and three TPs on a square fly the same either way round: the SGA's deadline may leave either, and
-    the same mission must plan the same (two flights of one scenario in two processes visited it reversed)."""
-    xy = np.array([[0.0, 0.0], [0.0, 400.0], [300.0, 400.0], [300.0, 0.0]])
-    model = FlyingModel(9.0, 45.0, 15.0, 0.75, 1.03)
-    ahead, back = refine_flown(xy, [0, 1, 2, 3, 0], model, 15.0), refine_flown(xy, [0, 3, 2, 1, 0], model, 15.0)
-    assert abs(ahead.seed_cost_m - back.seed_cost_m) < 0.5  # a tie, as flown
-    assert [0, 1, 2, 3, 0] == ahead.path == back.path
-    assert (0, 1) == (ahead.moves, back.moves)
