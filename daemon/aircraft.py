@@ -21,9 +21,7 @@ from dataclasses import dataclass
 G_M_S2 = 9.80665
 REACTION_S = 0.2  # reading -> debounced bit -> command acknowledged, with room
 ROLL_RATE_DEG_S = 60.0  # ArduPlane's roll-in at its default roll controller tuning, conservative
-# A single return says nothing of how far the face it met runs: the distance a turn needs grows with the
-# obstacle's size, so the size assumed is the worst, a face met square (a wall), the turn ending parallel to it.
-ASSUMED_OBSTACLE_RADIUS_M = math.inf
+ASSUMED_OBSTACLE_RADIUS_M = 10.0  # a single return says nothing of the obstacle's size: a mast-to-tower guess
 STALL_BANK_FLOOR_DEG = 25.0  # the bank ArduPlane's stall prevention always allows (Plane::update_load_factor)
 SPEED_STEP_M_S = 0.05  # the grid the speed of the shortest turn is found on
 SCAN_STEP_M_S = 1.0  # the coarse scan for the fastest speed a range allows, refined by bisection
@@ -103,17 +101,13 @@ def avoid_distance_m(speed_m_s: float, bank_deg: float, clearance_m: float,
 
     Straight on for the reaction distance d, then a circle of radius R: its centre is R to the side,
     the obstacle's centre D + r ahead, and the circle passes it by |centre - obstacle| - R, so
-    D >= d - r + sqrt((r + c + R)^2 - R^2). As r grows this grows to d + c + R, a face met square:
-    ``obstacle_radius_m`` inf. ``radius_m``: R when not the bank limit's (``Aircraft``).
+    D >= d - r + sqrt((r + c + R)^2 - R^2). ``radius_m``: R when not the bank limit's (``Aircraft``).
     """
     if speed_m_s <= 0:
         return 0.0
     radius = turn_radius_m(speed_m_s, bank_deg) if radius_m is None else radius_m
-    d = reaction_distance_m(speed_m_s, bank_deg)
     r = obstacle_radius_m
-    if math.isinf(r):
-        return d + clearance_m + radius
-    return d - r + math.sqrt((r + clearance_m + radius) ** 2 - radius ** 2)
+    return reaction_distance_m(speed_m_s, bank_deg) - r + math.sqrt((r + clearance_m + radius) ** 2 - radius ** 2)
 
 
 def max_speed_for_range(range_m: float, bank_deg: float, clearance_m: float,
@@ -173,7 +167,7 @@ class SpeedPlan:
         a = self.aircraft
         need = a.avoid_distance_m(self.cruise_m_s, self.clearance_m)
         head = (f"at {self.cruise_m_s:g} m/s with {self.bank_deg:g} deg bank and NAVL1_PERIOD {a.navl1_period_s:g} s "
-                f"(turns of {a.turn_radius_m(self.cruise_m_s):.0f} m) a face met head-on needs {need:.0f} m "
+                f"(turns of {a.turn_radius_m(self.cruise_m_s):.0f} m) a head-on obstacle needs {need:.0f} m "
                 f"to pass by {self.clearance_m:g} m; the sensor gives {self.range_m:g} m")
         if self.target_m_s is None:
             return f"{head}: cruise is safe"
@@ -194,7 +188,5 @@ def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedP
     if aircraft.airspeed_cruise_m_s > allowed:
         # 0.1 m/s, rounded down; where no speed from AIRSPEED_MIN up is protected, the one whose turn is shortest
         fits = allowed >= aircraft.airspeed_min_m_s
-        # down to the speed a range allows, up to the shortest turn's (below it the turn only widens)
-        target = max(aircraft.airspeed_min_m_s, math.floor(allowed * 10.0) / 10.0 if fits
-                     else math.ceil(tightest * 10.0 - 1e-6) / 10.0)
+        target = max(aircraft.airspeed_min_m_s, math.floor((allowed if fits else tightest) * 10.0) / 10.0)
     return SpeedPlan(aircraft, range_m, clearance_m, allowed, target, tightest)

@@ -20,25 +20,24 @@ def governor(aircraft: Aircraft, speedup: float = 1.0) -> SpeedGovernor:
 
 
 def test_a_tailwind_lowers_the_airspeed_so_the_groundspeed_keeps_within_the_sensor():
-    """10 m/s cruise with 45 degrees of bank: a face met square would need 40 m, the sensor gives 38 m, so the
-    plan is 9 m/s, in still air and into wind. With 1 m/s behind, 10 m/s over the ground would need more: the
-    limit is the airspeed whose groundspeed fits, and a turn at that groundspeed is given room by the range.
-    The minimum airspeed bounds it below."""
+    """10 m/s cruise with 45 degrees of bank: the 38 m the sensor gives is just enough in still air. With
+    2 m/s behind, 12 m/s over the ground would need more: the limit is the airspeed whose groundspeed fits,
+    and a turn at that groundspeed is given room by the range. The minimum airspeed bounds it below."""
     aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=10.0, airspeed_min_m_s=7.0, navl1_period_s=15.0)
     g = governor(aircraft)
     range_m = 40.0 * USABLE_RANGE
-    assert aircraft.avoid_distance_m(10.0, CLEARANCE_M) > range_m
-    assert 9.0 == g.plan.target_m_s == g.limit_for(0.0) == g.limit_for(-3.0)  # still air, into wind: the plan
-    assert aircraft.avoid_distance_m(9.0 + 1.0, CLEARANCE_M) > range_m
-    limit = g.limit_for(1.0)
-    assert limit is not None and 7.0 < limit < 9.0
-    assert aircraft.avoid_distance_m(limit + 1.0, CLEARANCE_M) <= range_m
-    assert aircraft.avoid_distance_m(limit + 0.5 + 1.0, CLEARANCE_M) > range_m  # and no slower than a step needs
+    assert g.plan.target_m_s is None and g.limit_for(0.0) is None
+    assert g.limit_for(-3.0) is None  # into wind: cruise
+    assert aircraft.avoid_distance_m(10.0 + 2.0, CLEARANCE_M) > range_m
+    limit = g.limit_for(2.0)
+    assert limit is not None and 7.0 < limit < 10.0
+    assert aircraft.avoid_distance_m(limit + 2.0, CLEARANCE_M) <= range_m
+    assert aircraft.avoid_distance_m(limit + 0.5 + 2.0, CLEARANCE_M) > range_m  # and no slower than a step needs
     assert 7.0 == g.limit_for(5.0)
 
 
 def test_a_fast_aircraft_keeps_its_plan_into_wind_and_goes_lower_with_wind_behind():
-    aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=7.0, navl1_period_s=15.0)
+    aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, navl1_period_s=15.0)
     g = governor(aircraft)
     assert g.plan.target_m_s is not None and g.plan.target_m_s < 18.0
     assert g.plan.target_m_s == g.limit_for(0.0) == g.limit_for(-4.0)
@@ -61,7 +60,7 @@ def test_the_tailwind_is_groundspeed_less_airspeed_averaged_over_flight_seconds(
 def test_what_the_unknown_temperature_makes_of_still_air_at_speed_is_not_taken_for_a_tailwind():
     """18 m/s through air 15 K warmer than ISA reads 0.7 m/s more over the ground than the equivalent airspeed
     scaled by ISA says: still air, so the plan's limit stands; 2 m/s behind is a tailwind and lowers it."""
-    g = governor(Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=7.0, navl1_period_s=15.0))
+    g = governor(Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, navl1_period_s=15.0))
     for k in range(100):
         g.observe(VehicleState(t_monotonic=float(k), groundspeed_m_s=18.7, airspeed_m_s=18.0, alt_amsl_m=0.0))
     assert g.tailwind_m_s == pytest.approx(0.7, abs=0.01)

@@ -65,14 +65,13 @@ async def test_no_obstacle_flies_the_planned_route_unchanged(tmp_path):
     assert 1 == len(h.of_kind("upload"))
     # What the planner predicts the aircraft flies, TP1 to TP3 (two 90-degree corners), is what it flew.
     predicted = summary["predicted"]
-    assert 9.0 == predicted["airspeed_m_s"]  # flown at what a 40 m sensor protects: a face needs 40 m at 10 m/s
+    assert 10.0 == predicted["airspeed_m_s"]
     assert abs(predicted["difference_pct"]) <= 5.0
     assert predicted["first_to_last_tp_m"] > 500.0
-    # At 9 m/s every TP is overflown, inside the acceptance radius, as the prediction says it is.
+    # At 10 m/s every TP is overflown, inside the acceptance radius, as the prediction says it is.
     assert 0 == summary["tps_outside_acceptance"] == predicted["tps_passed"]
     assert summary["tp_closest_m"]["max"] <= 15.0
-    # a tour flown as drawn has nothing to improve: at most the way round it flies shorter (one move)
-    assert h.of_kind("plan")[0]["flown_moves"] <= 1
+    assert 0 == h.of_kind("plan")[0]["flown_moves"]  # a tour flown as drawn has nothing to improve
 
 
 @pytest.mark.parametrize(("name", "bits", "decision"), [("left_turn", "01001", "left"),

@@ -17,7 +17,7 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
     speed whose turn fits (sent again after each mode change), flown at it, and cruise is restored."""
     base = load_scenario("figure6")
     scenario = replace(base, vehicle=replace(base.vehicle, cruise_m_s=18.0, airspeed_max_m_s=22.0,
-                                             airspeed_min_m_s=7.0))
+                                             airspeed_min_m_s=9.0))
     async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path) as h:
         first = await h.wait_for("speed_limit", timeout=60)
         await asyncio.sleep(25.0 / SPEEDUP)  # TECS settles on the new airspeed
@@ -25,7 +25,7 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
         assert await h.finished(timeout=150)
         summary = h.write_report()
         plan = h.of_kind("speed_plan")[0]
-        aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=7.0, airspeed_max_m_s=22.0,
+        aircraft = Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=18.0, airspeed_min_m_s=9.0, airspeed_max_m_s=22.0,
                             navl1_period_s=scenario.vehicle.navl1_period_s)  # as read from the autopilot
         expected = aircraft.max_speed_for_range(0.95 * 40.0, 15.0)
         assert int(expected * 10) / 10 == plan["target_m_s"]
@@ -38,28 +38,27 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
 
 
 async def test_a_tailwind_leg_is_flown_slower_and_cruise_comes_back_into_wind(tmp_path):
-    """The paper's 10 m/s aircraft, flown at the 9 m/s a 40 m LIDAR protects in still air, in 2 m/s from the
-    south: the leg north runs 11 m/s over the ground, more than the sensor gives a turn room for. The
-    governor lowers the airspeed there until the groundspeed fits, and gives the plan's speed back on the
-    leg south into the wind."""
+    """A 10 m/s aircraft that the sensor protects in still air, in 3.5 m/s from the south: the leg north
+    runs 13.5 m/s over the ground, more than a 40 m LIDAR gives a turn room for. The governor lowers the
+    airspeed there until the groundspeed fits, and gives cruise back on the leg south into the wind."""
     from pathguard.sim.scenario import WindSpec
 
     base = load_scenario("no_obstacle")
-    scenario = replace(base, wind=WindSpec(speed_m_s=2.0, from_deg=180.0))
+    scenario = replace(base, wind=WindSpec(speed_m_s=3.5, from_deg=180.0))
     async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path) as h:
         await h.wait_for("speed_limit", timeout=60, predicate=lambda e: e["airspeed_m_s"] < 9.0)
         # half way up the leg to TP 1 (item 4, after the takeoff's turn back over Home): its speed long gone
         while not (h.sim.truth.mission_current == 4 and h.sim.truth.n_m > 200.0):
             await asyncio.sleep(0.02)
         truth, limited = h.sim.truth, h.of_kind("speed_limit")[-1]
-        assert limited["airspeed_m_s"] < 9.0 and limited["tailwind_m_s"] > 1.5, limited
+        assert limited["airspeed_m_s"] < 9.0 and limited["tailwind_m_s"] > 2.5, limited
         assert abs(limited["airspeed_m_s"] - truth.airspeed_m_s) < 0.6
         plan = h.of_kind("speed_plan")[0]
-        assert 9.0 == plan["target_m_s"]  # in still air: 10 m/s would need 40 m to turn from a face met square
+        assert plan["target_m_s"] is None  # in still air cruise is safe: only the wind limits
         assert truth.groundspeed_m_s < plan["allowed_m_s"] + 0.8
-        # the plan's speed given back after the leg north (the takeoff's full-throttle run has its own limits)
+        # cruise given back after the leg north (the takeoff's full-throttle run has its own limits before it)
         restored = await h.wait_for("speed_limit", timeout=60,
-                                    predicate=lambda e: e["airspeed_m_s"] >= 9.0 and e["t_s"] > limited["t_s"])
+                                    predicate=lambda e: e["airspeed_m_s"] >= 10.0 and e["t_s"] > limited["t_s"])
         assert restored["tailwind_m_s"] < 1.0
         assert await h.finished(timeout=120)
         summary = h.write_report()

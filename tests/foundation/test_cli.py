@@ -49,22 +49,20 @@ def test_check_config_json(repo):
 
 
 def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
-    """The paper's 10 m/s aircraft is flown at 9 m/s with a 40 m LIDAR (a face met square needs 40 m at 10);
-    SITL's 22 m/s plane cannot be protected from a face by it at any speed and is flown at 11.1 m/s, its
-    shortest turn (stall prevention leaves it more bank than at its 10 m/s minimum); a 55 m one protects it."""
+    """The paper's 10 m/s aircraft is safe with a 40 m LIDAR; SITL's 22 m/s plane is flown at 11.1 m/s, where
+    stall prevention leaves it more bank than at its 10 m/s minimum; a shorter sensor cannot protect it."""
     out = run_cli("check-config", "--json")
     plan = json.loads(out.stdout)["speed_plan"]
-    assert (9.0, True) == (plan["target_m_s"], plan["protected"])
+    assert (None, True) == (plan["target_m_s"], plan["protected"])
     fast = tmp_path / "fast.toml"
     fast.write_text("[aircraft]\nairspeed_m_s = 22.0\nairspeed_min_m_s = 10.0\nbank_limit_deg = 65.0\n"
                     "navl1_period_s = 15.0\n")
     text = run_cli("check-config", str(fast)).stdout
-    assert ("at 22 m/s with 65 deg bank and NAVL1_PERIOD 15 s (turns of 35 m) a face met head-on needs 78 m to "
-            "pass by 15 m; the sensor gives 38 m: even 11.1 m/s, the speed of its shortest turn, needs 41 m; "
-            "flying at it") in text
+    assert ("at 22 m/s with 65 deg bank and NAVL1_PERIOD 15 s (turns of 35 m) a head-on obstacle needs 67 m to "
+            "pass by 15 m; the sensor gives 38 m: flying at 11.1 m/s") in text
     short = tmp_path / "short.toml"
     short.write_text(fast.read_text() + "[lidar]\nmax_range_m = 34.0\n")
-    assert ("the sensor gives 32.3 m: even 11.1 m/s, the speed of its shortest turn, needs 41 m; flying at it"
+    assert ("the sensor gives 32.3 m: even 11 m/s, the speed of its shortest turn, needs 38 m; flying at it"
             in run_cli("check-config", str(short)).stdout)
     roomy = tmp_path / "roomy.toml"
     roomy.write_text(fast.read_text() + "[lidar]\nmax_range_m = 55.0\n")
