@@ -91,7 +91,8 @@ class RouteLegs:
             if len(keep_clear):
                 d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
                 nearest = float(np.min(d))
-                r = max(min(o.radius_m, nearest - 1.0), min(r, nearest - 1.0))
+                # outside the body+1 m this never goes below the body; inside it, the point's evidence wins
+                r = min(r, nearest - 1.0)
                 if nearest - 1.0 < o.radius_m + MIN_PASS_M:
                     key = (o.id, int(np.argmin(d)))
                     if key not in self._inside_told:

@@ -69,19 +69,19 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
 
 # staggered_towers: 9.9-11.8 m over six runs (the first tower met head-on at 37-38 m): the 10 m target is not
 # held every time, so it asks no collision and 8 m there (below the target; the issue stays open)
-@pytest.mark.parametrize(("name", "least_m"), [("crosswind_tower", 10.0), ("staggered_towers", 8.0),
-                                               ("mast_near_tp", 10.0)])
-async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(name, least_m, sitl_binary,
+# mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs; the reflex's GUIDED entry drops the speed limit
+# until the governor sees the mode, and 15x makes that wall-clock lag 1.5 times the flight time it is at
+# 10x: 12.8 m/s in the turn instead of 11.1); at 10x 14.3-16.5 m over four: flown at 10x
+@pytest.mark.parametrize(("name", "least_m", "speedup"), [("crosswind_tower", 10.0, SPEEDUP),
+                                                          ("staggered_towers", 8.0, SPEEDUP),
+                                                          ("mast_near_tp", 10.0, 10.0)])
+async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(name, least_m, speedup, sitl_binary,
                                                                                  tmp_path):
     """SITL's own plane.parm (22 m/s, slowed to the 11.1 m/s the 40 m LIDAR protects; stall prevention leaves
     it 34 degrees of bank there, 25 at its 10 m/s minimum) passes each tower by 10 m or more: a tower on a leg
     flown crabbed in 5 m/s of crosswind (head aims along the track, so it meets the tower near the sensor's
     range), three staggered on one leg, a mast 35 m short of a TP. Before the speed left stall prevention
     its bank and the reposition asked for the aircraft's own circle: 8.6, 4.2 and 8.5 m."""
-    # mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs; the reflex's GUIDED entry drops the speed limit
-    # until the governor sees the mode, and 15x makes that wall-clock lag 1.5 times the flight time it is at
-    # 10x: 12.8 m/s in the turn instead of 11.1); at 10x 14.3-16.5 m over four: flown at 10x
-    speedup = 10.0 if name == "mast_near_tp" else SPEEDUP
     summary, h, _texts = await fly_on_sitl(f"layouts/{name}", sitl_binary, tmp_path, vehicle=False, speedup=speedup)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert summary["tps_planned"] == len(summary["tps_visited"])
