@@ -77,22 +77,17 @@ def _vehicle_process(name: str, speedup: float, seed: int, in_process: bool, sit
 
 async def _one(name: str, speedup: float, seed: int, in_process: bool = False,
                sitl: str | None = None) -> dict[str, Any]:
-    from pathguard.service.loop_lag import LoopLagMonitor
     from pathguard.service.sim_flight import SimFlight
 
-    monitor = LoopLagMonitor()
-    lag_task = asyncio.create_task(monitor.run())
     t0 = time.monotonic()
-    try:
-        with _vehicle_process(name, speedup, seed, in_process, sitl) as url:
-            flight = SimFlight(name, speedup=speedup, seed=seed, autopilot_url=url)
-            async with flight:
-                completed = await flight.finished()
-                summary = flight.summary()
-                lat = flight.daemon.decision.latency if flight.daemon.decision else None
-                events = flight.events.events
-    finally:
-        lag_task.cancel()
+    with _vehicle_process(name, speedup, seed, in_process, sitl) as url:
+        flight = SimFlight(name, speedup=speedup, seed=seed, autopilot_url=url)
+        async with flight:
+            completed = await flight.finished()
+            summary = flight.summary()
+            lat = flight.daemon.decision.latency if flight.daemon.decision else None
+            events = flight.events.events
+    monitor = flight.loop_lag  # sampled from the flight's start to its end
     # Replan windows in monotonic time: from each request to its answer.
     starts = [t0 + e["t_s"] for e in events if e["kind"] == "replan_requested"]
     ends = [t0 + e["t_s"] for e in events

@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from pathguard.link.transport import Endpoint, Transport, open_transport
 
 MessageHandler = Callable[[Any], None]
-ByteTap = Callable[[bytes, bool], None]  # (frame bytes, incoming)
+ByteTap = Callable[[bytes, bool], None]  # (one whole MAVLink frame, incoming)
 
 # Parsed on the reader thread and handed to the event loop; everything else only feeds MAVSDK.
 _DISPATCHED = frozenset({
@@ -88,25 +88,28 @@ class Wire:
         if self._transport is not None:
             self._transport.send(data)
             self._note_sent(data)
-            self._tap(data, False)
 
     def _note_sent(self, data: bytes) -> None:
-        """Stamp the message ids in outgoing bytes: "on the wire" is when the transport took them."""
+        """Stamp the message ids in outgoing bytes ("on the wire" is when the transport took them) and hand
+        each frame to the taps. Outgoing bytes are whole frames packed here or by MAVSDK: cut by length."""
         now, i, n = time.monotonic(), 0, len(data)
         while i + 6 <= n:
             if data[i] == 0xFD and i + 10 <= n:  # MAVLink 2: id in bytes 7..9, 12 bytes framing (+13 signed)
                 self.sent_monotonic[data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16] = now
-                i += 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+                end = i + 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
             elif data[i] == 0xFE:  # MAVLink 1: id in byte 5, 8 bytes framing
                 self.sent_monotonic[data[i + 5]] = now
-                i += 8 + data[i + 1]
+                end = i + 8 + data[i + 1]
             else:
                 return
+            if self.taps:
+                self._tap(data[i:end], False)
+            i = end
 
-    def _tap(self, data: bytes, incoming: bool) -> None:
+    def _tap(self, frame: bytes, incoming: bool) -> None:
         for tap in self.taps:
             try:
-                tap(data, incoming)
+                tap(frame, incoming)
             except Exception:  # a broken recorder must not break the link
                 self.taps.remove(tap)
 
@@ -119,7 +122,6 @@ class Wire:
         sdk = self._sdk
         if sdk is not None:
             sdk.pass_received_raw_bytes(data)
-        self._tap(data, True)
         now = time.monotonic()
         self.last_rx_monotonic = now
         try:
@@ -128,6 +130,8 @@ class Wire:
             return
         for msg in msgs:
             kind = msg.get_type()
+            if self.taps and kind != "BAD_DATA":
+                self._tap(msg.get_msgbuf(), True)  # the frames this one parse found: a tap never parses again
             if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
                 self.counts["BAD_DATA" if kind == "BAD_DATA" else "UNKNOWN"] += 1  # counted, never acted on
                 continue
@@ -171,7 +175,6 @@ class Wire:
             mav.seq = (mav.seq + 1) % 256
         self._transport.send(data)
         self._note_sent(data)
-        self._tap(data, False)
 
     @property
     def companion(self) -> mavlink.MAVLink:

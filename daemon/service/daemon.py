@@ -126,6 +126,8 @@ class Daemon:
         self.speed: SpeedGovernor | None = None
         self.ready = asyncio.Event()
         self.failed: BaseException | None = None
+        self._avoid_key: tuple[object, ...] | None = None
+        self._avoid_m = 0.0
 
     def _attitude(self) -> Attitude | None:
         s = self.vehicle.state if self.vehicle else None
@@ -141,7 +143,10 @@ class Daemon:
                 return None
             speed_m_s = s.groundspeed_m_s
         aircraft = self.vehicle.aircraft if self.vehicle else Aircraft()
-        return aircraft.avoid_distance_m(speed_m_s, self.cfg.avoidance.safety_radius_m)
+        key = (aircraft, speed_m_s, self.cfg.avoidance.safety_radius_m)
+        if key != self._avoid_key:  # asked for every LIDAR reading; the speed changes with telemetry only
+            self._avoid_key, self._avoid_m = key, aircraft.avoid_distance_m(speed_m_s, key[2])
+        return self._avoid_m
 
     def _airspeed(self) -> float | None:
         s = self.vehicle.state if self.vehicle else None

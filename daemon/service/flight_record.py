@@ -22,8 +22,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
 from pathguard.logs import get_logger
 
 log = get_logger("flight_record")
@@ -221,28 +219,11 @@ class TlogWriter:
 
 
 class TlogTap:
-    """Cuts the link's byte chunks into MAVLink packets for a ``TlogWriter``: the tlog format
-    stamps every packet, and a chunk may hold several (or part of one, on a UART)."""
+    """A link byte tap for a ``TlogWriter``: the link hands over one whole frame at a time, stamped on arrival;
+    received frames are link 0, sent ones link 1."""
 
     def __init__(self, writer: TlogWriter) -> None:
         self.writer = writer
-        self._parsers = {True: self._parser(), False: self._parser()}
-        self._locks = {True: threading.Lock(), False: threading.Lock()}
 
-    @staticmethod
-    def _parser() -> mavlink.MAVLink:
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
-        return parser
-
-    def __call__(self, data: bytes, incoming: bool) -> None:
-        with self._locks[incoming]:
-            try:
-                msgs = self._parsers[incoming].parse_buffer(bytes(data)) or []
-            except mavlink.MAVError:
-                return
-        t = time.time()
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                continue
-            self.writer.write(msg.get_msgbuf(), t, link=0 if incoming else 1)
+    def __call__(self, frame: bytes, incoming: bool) -> None:
+        self.writer.write(frame, time.time(), link=0 if incoming else 1)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from pathguard.aircraft import REACTION_S
 from pathguard.configuration import Config, load_config
 from pathguard.errors import first_cause
 from pathguard.logs import get_logger
@@ -35,6 +36,7 @@ from pathguard.report.events import EventLog
 from pathguard.service.daemon import Daemon, MissionTargets
 from pathguard.service.flight_record import TIMELINE, TLOG, TlogWriter
 from pathguard.service.lidar_factory import with_pose_telemetry
+from pathguard.service.loop_lag import LoopLagMonitor
 from pathguard.service.timeline_recorder import TimelineRecorder
 from pathguard.sim.autopilot import SimAutopilot
 from pathguard.sim.faults import (
@@ -52,6 +54,8 @@ from pathguard.sim.telemetry_pose import PoseSample, TelemetryPose, sample_of
 log = get_logger("sim_flight")
 
 SAMPLE_S = 0.02  # wall period of the truth sampler (track, clearance)
+SIM_LAG_BUDGET_S = REACTION_S / 2  # loop lag p99 in simulated time a fast-forwarded flight may have: half the
+# reaction time every avoidance distance is sized with
 
 
 def box_corners(box: Any) -> np.ndarray:
@@ -156,6 +160,7 @@ class SimFlight:
         self.samples: list[tuple[float, float, float, float, float, float]] = []
         self.faults: list[dict[str, Any]] = []
         self._tasks: list[asyncio.Task] = []
+        self.loop_lag = LoopLagMonitor()
         self._stop = asyncio.Event()
         self._t_start_s: float | None = None
         self._t_end_s: float | None = None
@@ -218,7 +223,8 @@ class SimFlight:
                              status=self._set_status, timeline=self.timeline, tlog=self.tlog)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample(), name="truth-sampler"),
-                       asyncio.create_task(self._inject_faults(), name="faults")]
+                       asyncio.create_task(self._inject_faults(), name="faults"),
+                       asyncio.create_task(self.loop_lag.run(), name="loop-lag")]
         return self
 
     async def _enter_external(self) -> SimFlight:
@@ -241,7 +247,8 @@ class SimFlight:
                              prepare=self._prepare_autopilot, timeline=self.timeline, tlog=self.tlog)
         self._tasks = [asyncio.create_task(self._run_daemon(), name="daemon"),
                        asyncio.create_task(self._sample_telemetry(), name="telemetry-sampler"),
-                       asyncio.create_task(self._inject_faults(), name="faults")]
+                       asyncio.create_task(self._inject_faults(), name="faults"),
+                       asyncio.create_task(self.loop_lag.run(), name="loop-lag")]
         skipped = [f.kind for f in self.scenario.faults if f.kind not in COMPANION_FAULTS]
         if skipped:
             # Their hooks live in the built-in autopilot: an external one is flown as it is.
@@ -447,10 +454,23 @@ class SimFlight:
             **({"predicted": predicted} if (predicted := self._predicted(base)) else {}),
             "faults": self.faults,
             "speedup": self.speedup,
+            "loop_lag_ms": self._loop_lag_ms(),
             "wall_time_s": round(time.monotonic() - self._wall0, 1),
             "autopilot": self.autopilot_url or "built-in",
             **({"autopilot_setup": self.autopilot_setup} if self.autopilot_url else {}),
         }
+
+    def _loop_lag_ms(self) -> dict[str, Any]:
+        """How late the event loop ran (wall ms), and that lag in simulated time: run faster than real time, a
+        loop that falls behind stretches every reaction by the speedup, so the flight no longer shows what the
+        daemon does at 1x. ``fast_forward_ok``: the p99 in simulated time is within SIM_LAG_BUDGET_S."""
+        lags = np.array([lag for _t, lag in self.loop_lag.samples]) * 1000.0
+        if not len(lags):
+            return {"n": 0, "p50": None, "p99": None, "max": None, "p99_sim": None, "fast_forward_ok": None}
+        p99 = float(np.percentile(lags, 99))
+        return {"n": len(lags), "p50": round(float(np.median(lags)), 2), "p99": round(p99, 2),
+                "max": round(float(lags.max()), 2), "p99_sim": round(p99 * self.speedup, 1),
+                "fast_forward_ok": p99 * self.speedup / 1000.0 <= SIM_LAG_BUDGET_S}
 
     def _tp_approach(self, track: np.ndarray) -> dict[str, Any]:
         """How close the true track came to each TP: ArduPlane takes a TP it flies past outside its
@@ -510,6 +530,11 @@ class SimFlight:
         out = Path(out_dir or self.out_dir)
         out.mkdir(parents=True, exist_ok=True)
         summary = self.summary()
+        lag = summary["loop_lag_ms"]
+        if lag["fast_forward_ok"] is False:
+            log.warning("fast_forward_lagged", speedup=self.speedup, loop_lag_p99_ms=lag["p99"],
+                        loop_lag_p99_sim_ms=lag["p99_sim"], budget_sim_ms=SIM_LAG_BUDGET_S * 1000.0,
+                        hint="the loop fell behind the simulated clock: fly at a lower --speedup")
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self._write_world()
         for flushing in (self.events, self.timeline, self.tlog):

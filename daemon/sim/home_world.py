@@ -36,12 +36,14 @@ class HomeWorld:
         self.scenario = scenario
         self.home = home
         self._key: tuple[float, float, float] | None = None
+        self._home: Any = None
         self._world: World = scenario.make_world()
 
     @property
     def world(self) -> World:
         home = self.home()
-        if home is not None:
+        if home is not None and home is not self._home:  # the same Home object is the same placement
+            self._home = home
             placed = place_scenario(self.scenario, home)
             key = placed.home.as_tuple()
             if key != self._key:
