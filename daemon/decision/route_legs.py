@@ -82,14 +82,17 @@ class RouteLegs:
 
     def circles(self, keep_clear: np.ndarray) -> list[tuple[float, float, float]]:
         """The known obstacles as (x, y, radius) keep-outs that leave every point of ``keep_clear`` outside,
-        never narrowed below the obstacle itself."""
+        narrowed no further than the obstacle itself unless a point lies in what was guessed of its body (the
+        aircraft where the map put one, a temporary TP placed round another): a route must exist from it, and
+        the point is reported."""
         out = []
         for o in self.obstacles.obstacles:
             r = o.radius_m + self.margin_m
             if len(keep_clear):
                 d = np.hypot(keep_clear[:, 0] - o.x_m, keep_clear[:, 1] - o.y_m)
                 nearest = float(np.min(d))
-                r = max(o.radius_m, min(r, nearest - 1.0))
+                # outside the body+1 m this never goes below the body; inside it, the point's evidence wins
+                r = min(r, nearest - 1.0)
                 if nearest - 1.0 < o.radius_m + MIN_PASS_M:
                     key = (o.id, int(np.argmin(d)))
                     if key not in self._inside_told:

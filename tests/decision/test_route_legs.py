@@ -46,8 +46,10 @@ def test_the_hop_to_the_tp_goes_round_the_obstacle_and_a_clear_leg_has_none() ->
     assert [] == legs.hop(np.array([300.0, 200.0]), 2)  # nothing between: straight there
 
 
-def test_a_point_inside_an_obstacles_margin_narrows_it_never_below_the_obstacle_and_is_reported_once() -> None:
-    """The aircraft (or Home) in a keep-out narrows it so a route can start there, down to the body at most."""
+def test_a_point_inside_an_obstacles_margin_narrows_it_to_the_body_and_inside_the_body_past_it_reported() -> None:
+    """The aircraft (or Home) in a keep-out narrows it so a route can start there, down to the body; a point in
+    what was guessed of the body (the map's 10 m behind a return) narrows it past the body, and is reported:
+    a reroute from there must still be planned (the detour graph refuses a point inside a circle)."""
     legs, events = with_obstacles((0.0, 380.0, 10.0), (300.0, 200.0, 10.0))
     (near_point, other) = legs.circles(TPS)
     assert near_point[2] < 20.0 - 1.0 + 1e-9  # shrunk to leave the point (20 m away) outside
@@ -58,8 +60,11 @@ def test_a_point_inside_an_obstacles_margin_narrows_it_never_below_the_obstacle_
     close.circles(TPS)
     close.circles(TPS)
     assert 1 == len(events.of_kind("point_inside_obstacle"))
-    inside, _ = with_obstacles((0.0, 395.0, 10.0))  # the point within the obstacle's own body
-    assert 10.0 == inside.circles(TPS)[0][2]
+    edge, _ = with_obstacles((0.0, 389.0, 10.0))  # 11 m away: the body's 10 m stand
+    assert 10.0 == edge.circles(TPS)[0][2]
+    inside, events = with_obstacles((0.0, 395.0, 10.0))  # the point within the obstacle's guessed body
+    assert 4.0 == inside.circles(TPS)[0][2]
+    assert 1 == len(events.of_kind("point_inside_obstacle"))
 
 
 def test_a_tp_inside_a_keep_out_is_flown_to_the_nearest_point_outside_it_and_told_once() -> None:
