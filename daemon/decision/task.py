@@ -426,7 +426,11 @@ class DecisionTask:
 
     async def _state_loop(self) -> None:
         async for s in self.vehicle.states():
-            self.on_state(s)
+            try:
+                self.on_state(s)
+            except Exception as exc:  # as in the other loops: progress and the pilot watch go on with the next state
+                log.exception("state_error", error=str(exc))
+                self.events.emit("error", where="on_state", error=str(exc))
             if self.completed.is_set():
                 return
 

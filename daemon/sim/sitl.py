@@ -108,6 +108,10 @@ class Truth:
     groundspeed_m_s: float
 
 
+MONITOR_QUIET = {f"SR1_{group}": 0.0 for group in ("RAW_SENS", "EXT_STAT", "RC_CHAN", "RAW_CTRL", "POSITION",
+                                                      "EXTRA1", "EXTRA2", "EXTRA3", "PARAMS", "ADSB")}
+
+
 class ArduPlaneSitl:
     """One ArduPlane SITL process; ``start()``/``stop()``, or ``with``/``async with``."""
 
@@ -157,11 +161,11 @@ class ArduPlaneSitl:
         return self.proc.pid if self.proc is not None else None
 
     def command(self) -> list[str]:
-        defaults = str(self.defaults)
-        if self.params:
-            extra = self.workdir / "extra.parm"
-            extra.write_text("".join(f"{k} {v:g}\n" for k, v in self.params.items()))
-            defaults += f",{extra}"
+        extra = self.workdir / "extra.parm"
+        # The monitor link asks for the few messages it reads (_request_streams); SERIAL1's default stream
+        # rates would send it some twenty more, each parsed in Python beside the daemon.
+        extra.write_text("".join(f"{k} {v:g}\n" for k, v in {**MONITOR_QUIET, **self.params}.items()))
+        defaults = f"{self.defaults},{extra}"
         lat, lon, alt = self.home
         return [str(self.binary), "--model", self.model, "--speedup", f"{self.speedup:g}", "-w",
                 "-I", str(self.instance), "--defaults", defaults,
@@ -307,8 +311,9 @@ class ArduPlaneSitl:
             self._conn.mav.send(msg)
 
     def _request_streams(self) -> None:
-        for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20.0), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 20.0),
+        for msg_id, hz in ((mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10.0), (mavlink.MAVLINK_MSG_ID_ATTITUDE, 10.0),
                            (mavlink.MAVLINK_MSG_ID_VFR_HUD, 5.0), (mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, 5.0),
+                           (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, 5.0),
                            (mavlink.MAVLINK_MSG_ID_HOME_POSITION, 1.0)):
             self._send(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id,
                                                             1e6 / hz, 0, 0, 0, 0, 0))

@@ -85,9 +85,9 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
 
 # staggered_towers: 9.9-11.8 m over six runs (the first tower met head-on at 37-38 m): the 10 m target is not
 # held every time, so it asks no collision and 8 m there (below the target; the issue stays open)
-# mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs; the reflex's GUIDED entry drops the speed limit
-# until the governor sees the mode, and 15x makes that wall-clock lag 1.5 times the flight time it is at
-# 10x: 12.8 m/s in the turn instead of 11.1); at 10x 14.3-16.5 m over four: flown at 10x
+# mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs), at 10x 14.3-16.5 m over four: flown at 10x. (Its
+# tlogs: ArduPlane's HEARTBEAT shows GUIDED within 0.01 simulated s of acknowledging DO_REPOSITION, the limit is
+# sent again 0.2-0.4 s later, and the airspeed still rises to 12.2-12.6 m/s in the turn after it is acknowledged.)
 @pytest.mark.parametrize(("name", "least_m", "speedup"), [("crosswind_tower", 10.0, SPEEDUP),
                                                           ("staggered_towers", 8.0, SPEEDUP),
                                                           ("mast_near_tp", 10.0, 10.0)])
