@@ -8,7 +8,10 @@ decision, the TP the reroute diverts to, the order flown) must hold on ArduPlane
 
 from __future__ import annotations
 
+import asyncio
+import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,7 +25,7 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(400)]
 
 SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
-MIN_SPEEDUP = 5.0  # a flight whose loop fell behind is flown again slower, down to this
+MIN_SPEEDUP = 5.0  # a flight fast-forwarded dishonestly is flown again slower, down to this
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
 
@@ -31,31 +34,48 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
                       speedup: float = SPEEDUP) -> tuple[dict, SimHarness, ArduPlaneSitl]:
     """``vehicle=False``: SITL's own plane.parm (22 m/s) instead of the scenario's [vehicle].
 
-    A flight whose event loop fell behind (summary ``loop_lag_ms.fast_forward_ok`` False: its p99 lag times
-    the speedup over half the reaction time) shows a slower daemon than the one on an aircraft, the way a
-    loaded machine makes it: it is flown again at half the speedup, down to MIN_SPEEDUP, where it stands."""
+    A flight fast-forwarded dishonestly is flown again at half the speedup, down to MIN_SPEEDUP, where it
+    stands: one whose event loop fell behind (summary ``loop_lag_ms.fast_forward_ok`` False: its p99 lag
+    times the speedup over half the reaction time) shows a slower daemon than the one on an aircraft, and one
+    in which SITL's clock ran under HONEST_FRACTION of the speedup a slower world than the daemon assumed;
+    both are what a loaded machine makes of a flight."""
     while True:
         out = tmp_path / f"x{speedup:g}"
-        summary, h, texts = await _fly_once(name, sitl_binary, out, vehicle=vehicle, config=config, speedup=speedup)
-        if summary["loop_lag_ms"]["fast_forward_ok"] or speedup / 2 < MIN_SPEEDUP:
-            return summary, h, texts
+        summary, h, texts, rate, finished = await _fly_once(name, sitl_binary, out, vehicle=vehicle,
+                                                            config=config, speedup=speedup)
+        honest = summary["loop_lag_ms"]["fast_forward_ok"] and rate >= HONEST_FRACTION * speedup
+        if honest or speedup / 2 < MIN_SPEEDUP:
+            break
         speedup /= 2
+    assert finished, (out / "events.jsonl").read_text()[-3000:]
+    assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
+    return summary, h, texts
+
+
+async def _clocks_at_start(h: SimHarness, sitl: ArduPlaneSitl) -> tuple[float, float]:
+    await h.wait_for("mission_started", timeout=600.0)
+    return time.monotonic(), sitl.sim_time_s()
 
 
 async def _fly_once(name: str, sitl_binary, out, *, vehicle: bool, config: Config | None,
-                    speedup: float) -> tuple[dict, SimHarness, ArduPlaneSitl]:
+                    speedup: float) -> tuple[dict, SimHarness, list[str], float, bool]:
+    """The flight, the rate SITL's clock ran at from the mission's start to its end (the search before
+    takeoff shares the machine with SITL on the ground), and whether it finished."""
     scenario = load_scenario(name)
     async with ArduPlaneSitl.for_scenario(scenario, binary=sitl_binary, speedup=speedup, vehicle=vehicle) as sitl:
         async with SimHarness(scenario, speedup=speedup, out_dir=out, autopilot_url=sitl.url,
                               config=config, scenario_aircraft=vehicle) as h:
-            wall0, sim0 = time.monotonic(), sitl.sim_time_s()
+            start = asyncio.create_task(_clocks_at_start(h, sitl))
             finished = await h.finished()
-            rate = (sitl.sim_time_s() - sim0) / (time.monotonic() - wall0)
+            wall1, sim1 = time.monotonic(), sitl.sim_time_s()
+            rate = math.nan  # never started: not an honest flight
+            if start.done() and start.exception() is None:
+                wall0, sim0 = start.result()
+                rate = (sim1 - sim0) / (wall1 - wall0)
+            start.cancel()
             summary = h.write_report()
         texts = list(sitl.statustexts)
-    assert finished or not summary["loop_lag_ms"]["fast_forward_ok"], (out / "events.jsonl").read_text()[-3000:]
-    assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
-    return summary, h, texts
+    return summary, h, texts, rate, finished
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -118,10 +138,12 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     from pathguard.planning import plan_route
     from pathguard.planning.flown import predict_flown, predicted_m
 
-    # The default search before takeoff (10 s of wall time, in the niced worker beside SITL). A tour searched
-    # less is predicted less well: with 1 s (3-4 moves) SITL flies it 5.4-5.6 % longer than predicted, and
-    # 5 s on a loaded machine flew 5.1 and 5.8 % over.
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=Config())
+    # The search before takeoff runs until no move is kept (13 s and 14 moves on the development machine; the
+    # default 10 s stopped it at 12): cut short by a machine's load, a tour is predicted less well (1 s, 3-4
+    # moves: SITL flew it 5.4-5.6 % over; 10 s on a loaded CI machine: 5.8 %).
+    config = Config()
+    config = replace(config, planner=replace(config.planner, flown_search_s=120.0))
+    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
     assert h.of_kind("plan")[0]["flown_moves"] > 0
