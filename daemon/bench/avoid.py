@@ -368,6 +368,10 @@ async def fly(scenario: Scenario, layout: dict[str, Any], *, speedup: float, con
                         round(time.monotonic() - wall0, 1), by_kind)
 
 
+def _fast_forward_ok(r: FlightResult) -> bool | None:
+    return (r.summary.get("loop_lag_ms") or {}).get("fast_forward_ok")
+
+
 def _pct(values: Sequence[float], q: float) -> float | None:
     return round(float(np.percentile(values, q)), 2) if len(values) else None
 
@@ -381,7 +385,8 @@ def report(results: Sequence[FlightResult], *, seed: int, speedup: float, wall_s
         row = {"seed": r.seed, "kinds": r.kinds, "collisions": r.summary.get("collisions", 0),
                "min_clearance_m": r.summary.get("min_clearance_m"), "tps_missed": r.tps_missed,
                "completed": bool(r.summary.get("completed")), "reason": r.reason,
-               "collided_with": sorted(k for k, v in r.by_kind.items() if v["collisions"])}
+               "collided_with": sorted(k for k, v in r.by_kind.items() if v["collisions"]),
+               "fast_forward_ok": _fast_forward_ok(r)}
         if r.error:
             row["error"] = r.error
         failures.append(row)
@@ -402,6 +407,8 @@ def report(results: Sequence[FlightResult], *, seed: int, speedup: float, wall_s
         "tps_missed": sum(r.tps_missed for r in results),
         "not_completed": sum(1 for r in results if not r.summary.get("completed")),
         "home_not_reached": sum(1 for r in results if not r.summary.get("home_reached")),
+        # flights whose event loop fell behind the simulated clock: they show a slower daemon than the aircraft's
+        "fast_forward_lagged": [r.seed for r in results if _fast_forward_ok(r) is False],
         "failures": failures, "by_kind": by_kind,
         "wall_s": round(wall_s, 1), "median_flight_wall_s": round(float(np.median(walls)), 1) if walls else None,
     }

@@ -147,12 +147,13 @@ def test_bench_avoid_reports_consistent_json():
     assert out.returncode == 0, out.stderr[-2000:]
     doc = json.loads(out.stdout)
     assert list(doc) == ["bench", "flights", "seed", "speedup", "collisions", "flights_with_collision", "clearance_m",
-                         "tps_missed", "not_completed", "home_not_reached", "failures", "by_kind", "wall_s",
-                         "median_flight_wall_s"]
+                         "tps_missed", "not_completed", "home_not_reached", "fast_forward_lagged", "failures",
+                         "by_kind", "wall_s", "median_flight_wall_s"]
     assert (doc["bench"], doc["flights"], doc["seed"], doc["speedup"]) == ("avoid", 1, 7, 25.0)
     assert isinstance(doc["collisions"], int) and doc["collisions"] >= doc["flights_with_collision"] >= 0
     assert doc["flights_with_collision"] <= doc["flights"] and doc["not_completed"] <= doc["flights"]
     assert 0 <= doc["home_not_reached"] <= doc["flights"] and doc["tps_missed"] >= 0
+    assert doc["fast_forward_lagged"] in ([], [7])  # the flight's own loop_lag_ms.fast_forward_ok, by seed
     c = doc["clearance_m"]
     assert set(c) == {"p1", "p50", "min"} and all(isinstance(v, float) for v in c.values())
     assert c["min"] <= c["p1"] <= c["p50"]
@@ -161,6 +162,7 @@ def test_bench_avoid_reports_consistent_json():
         assert 7 == f["seed"] and f["reason"] in ("collision", "tps_missed", "timeout", "daemon_failed")
         assert set(f["kinds"]) <= set(KINDS) and f["tps_missed"] >= 0 and isinstance(f["completed"], bool)
         assert (f["reason"] == "collision") == (f["collisions"] > 0)
+        assert (f["fast_forward_ok"] is False) == (7 in doc["fast_forward_lagged"])
     assert sum(f["collisions"] for f in doc["failures"]) == doc["collisions"]
     assert sum(f["tps_missed"] for f in doc["failures"]) == doc["tps_missed"]
     expected_kinds = set(generate(7, max_tps=3)[1]["kinds"])

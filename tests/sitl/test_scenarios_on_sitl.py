@@ -26,6 +26,7 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(400)]
 SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
 MIN_SPEEDUP = 5.0  # a flight fast-forwarded dishonestly is flown again slower, down to this
+_honest = {"speedup": SPEEDUP}  # the lowest speedup a flight of this session had to go down to
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
 
@@ -38,7 +39,9 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
     stands: one whose event loop fell behind (summary ``loop_lag_ms.fast_forward_ok`` False: its p99 lag
     times the speedup over half the reaction time) shows a slower daemon than the one on an aircraft, and one
     in which SITL's clock ran under HONEST_FRACTION of the speedup a slower world than the daemon assumed;
-    both are what a loaded machine makes of a flight."""
+    both are what a loaded machine makes of a flight. Later flights start at the speedup the last such one
+    went down to."""
+    speedup = min(speedup, _honest["speedup"])  # the machine stays loaded for a while: start where it was honest
     while True:
         out = tmp_path / f"x{speedup:g}"
         summary, h, texts, rate, finished = await _fly_once(name, sitl_binary, out, vehicle=vehicle,
@@ -47,6 +50,7 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
         if honest or speedup / 2 < MIN_SPEEDUP:
             break
         speedup /= 2
+        _honest["speedup"] = speedup
     assert finished, (out / "events.jsonl").read_text()[-3000:]
     assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
     return summary, h, texts
