@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 from pathguard.testing import SimHarness
 
 
+@pytest.mark.timeout(600)
 async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passed_by_the_margin(tmp_path):
     """A mast 35 m short of TP1: mapped as it comes up on the nose, it puts TP1 inside its keep-out. TP1 is
     told and flown to its aim (the nearest point outside every keep-out) instead of to the mast's edge, the
@@ -13,9 +16,12 @@ async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passe
     from pathguard.configuration import Config
 
     cfg = Config()
-    async with SimHarness("layouts/mast_near_tp", speedup=25, out_dir=tmp_path) as h:
-        assert await h.finished(timeout=120)
-        summary = h.summary()
+    for speedup in (25.0, 12.5, 6.25):  # again slower when the loop fell behind (a loaded machine: 10.3 m at 25x)
+        async with SimHarness("layouts/mast_near_tp", speedup=speedup, out_dir=tmp_path / f"x{speedup:g}") as h:
+            assert await h.finished(timeout=120 * 25 / speedup)
+            summary = h.summary()
+        if summary["loop_lag_ms"]["fast_forward_ok"]:
+            break
     assert summary["home_reached"] and summary["tps_planned"] == len(summary["tps_visited"]), summary
     # 14.9-17.5 m over seven flights (the turn past the aim comes within a metre of the margin): 1 m of room
     assert 0 == summary["collisions"] and summary["min_clearance_m"] >= cfg.avoidance.safety_radius_m - 1.0, summary

@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from pathguard.link.state import Home, PlaneMode
 from pathguard.service.narration import narration
 from pathguard.service.sim_flight import SimFlight
@@ -59,34 +61,45 @@ def flight_summary(run: subprocess.Popen, out: Path, timeout_s: float = 150.0) -
     return json.loads(stdout)
 
 
-def events(out: Path, kind: str) -> list[dict]:
-    lines = (out / "events.jsonl").read_text().splitlines()
-    return [e for e in map(json.loads, lines) if e["kind"] == kind]
-
-
-def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
-    """Against `pathguard sim-vehicle` in its own process (Home elsewhere), left_turn flies as `pathguard sim` does."""
+def fly_side_by_side(repo: Path, tmp_path: Path, ext: Path, base: Path, speedup: float) -> tuple[dict, dict]:
     port = free_udp_port()
     scenario = moved_home_scenario(repo, tmp_path, "left_turn")
     # The two flights side by side (each mostly waits on its simulated clock).
-    with (tmp_path / "sim_vehicle.log").open("w") as log:
+    ext.parent.mkdir(parents=True, exist_ok=True)
+    with (ext.parent / "sim_vehicle.log").open("w") as log:
         vehicle = subprocess.Popen([*PATHGUARD, "sim-vehicle", "--mavlink", f"udpout:127.0.0.1:{port}",
-                                    "--speedup", str(SPEEDUP), "--scenario", str(scenario)],
+                                    "--speedup", str(speedup), "--scenario", str(scenario)],
                                    stdout=log, stderr=subprocess.STDOUT)
         runs = []
         try:
-            runs.append(start_flight("left_turn", tmp_path / "external", "--autopilot", f"udpin://127.0.0.1:{port}",
-                                     "--speedup", str(SPEEDUP)))
-            runs.append(start_flight("left_turn", tmp_path / "builtin", "--speedup", str(SPEEDUP)))
-            external = flight_summary(runs[0], tmp_path / "external")
-            builtin = flight_summary(runs[1], tmp_path / "builtin")
+            runs.append(start_flight("left_turn", ext, "--autopilot", f"udpin://127.0.0.1:{port}",
+                                     "--speedup", str(speedup)))
+            runs.append(start_flight("left_turn", base, "--speedup", str(speedup)))
+            external = flight_summary(runs[0], ext, 150.0 * SPEEDUP / speedup)
+            builtin = flight_summary(runs[1], base, 150.0 * SPEEDUP / speedup)
         finally:
             for run in runs:
                 if run.poll() is None:
                     run.kill()
             vehicle.terminate()
             vehicle.wait(10)
-    ext, base = tmp_path / "external", tmp_path / "builtin"
+    return external, builtin
+
+
+def events(out: Path, kind: str) -> list[dict]:
+    lines = (out / "events.jsonl").read_text().splitlines()
+    return [e for e in map(json.loads, lines) if e["kind"] == kind]
+
+
+@pytest.mark.timeout(900)
+def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
+    """Against `pathguard sim-vehicle` in its own process (Home elsewhere), left_turn flies as `pathguard sim` does.
+    Flown again slower when either flight's event loop fell behind (a loaded machine: -2.0 m at 20x)."""
+    for speedup in (SPEEDUP, SPEEDUP / 2, SPEEDUP / 4):
+        ext, base = tmp_path / f"x{speedup:g}" / "external", tmp_path / f"x{speedup:g}" / "builtin"
+        external, builtin = fly_side_by_side(repo, tmp_path, ext, base, speedup)
+        if external["loop_lag_ms"]["fast_forward_ok"] and builtin["loop_lag_ms"]["fast_forward_ok"]:
+            break
     assert (True, True) == (builtin["completed"], external["completed"])
     assert (0, 0) == (builtin["collisions"], external["collisions"])
     assert builtin["tps_visited"] == external["tps_visited"]
@@ -96,7 +109,7 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     assert "01001" == events(base, "decision")[0]["bits"] == events(ext, "decision")[0]["bits"]
     assert abs(builtin["min_clearance_m"] - external["min_clearance_m"]) <= CLEARANCE_TOLERANCE_M
     assert abs(builtin["distance_m"] - external["distance_m"]) <= DISTANCE_TOLERANCE * builtin["distance_m"]
-    assert f"udpin://127.0.0.1:{port}" == external["autopilot"]
+    assert external["autopilot"].startswith("udpin://127.0.0.1:") and "built-in" == builtin["autopilot"]
     for name in ("route.png", "events.jsonl", "summary.json"):
         assert (ext / name).stat().st_size > 0
     assert external == json.loads((ext / "summary.json").read_text())
