@@ -492,8 +492,6 @@ class Vehicle:
         if home_raw is not None and math.isfinite(home_raw.latitude_deg) and not (
                 home_raw.latitude_deg == 0.0 and home_raw.longitude_deg == 0.0):
             home = Home(home_raw.latitude_deg, home_raw.longitude_deg, home_raw.absolute_altitude_m)
-            if home == self._state.home:
-                home = self._state.home  # the same object while Home stays: readers cache what they derive from it
             if self._frame is None or (self._frame.lat_deg, self._frame.lon_deg, self._frame.alt_m) != (
                     home.lat_deg, home.lon_deg, home.alt_m):
                 self._frame = LocalFrame(home.lat_deg, home.lon_deg, home.alt_m)

@@ -42,7 +42,7 @@ class HomeWorld:
     @property
     def world(self) -> World:
         home = self.home()
-        if home is not None and home is not self._home:  # the same Home object is the same placement
+        if home is not None and home != self._home:  # asked for every LIDAR batch: placed again only when Home moves
             self._home = home
             placed = place_scenario(self.scenario, home)
             key = placed.home.as_tuple()

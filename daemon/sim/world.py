@@ -64,11 +64,13 @@ class World:
         self._box = np.array([[o.e_m, o.n_m, o.size_e_m / 2, o.size_n_m / 2, o.base_m, o.top_m,
                                math.radians(o.yaw_deg)] for o in box], float).reshape(-1, 7)
         self._sph = np.array([[o.e_m, o.n_m, o.alt_m, o.radius_m] for o in sph], float).reshape(-1, 4)
-        # (e, n, horizontal bounding radius) of each shape, to leave out those no ray of a batch can reach
-        self._cyl_reach = self._cyl[:, [0, 1, 2]]
+        # Each kind present: its shapes, their (e, n, horizontal bounding radius) to leave out those no ray of a
+        # batch can reach, and its ray cast.
         b = self._box
-        self._box_reach = np.column_stack([b[:, 0], b[:, 1], np.hypot(b[:, 2], b[:, 3])])
-        self._sph_reach = self._sph[:, [0, 1, 3]]
+        kinds = ((self._cyl, self._cyl[:, [0, 1, 2]], _cylinders),
+                 (b, np.column_stack([b[:, 0], b[:, 1], np.hypot(b[:, 2], b[:, 3])]), _boxes),
+                 (self._sph, self._sph[:, [0, 1, 3]], _spheres))
+        self._kinds = [k for k in kinds if len(k[0])]
 
     @staticmethod
     def _within(reach: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_range_m: float) -> np.ndarray:
@@ -91,15 +93,13 @@ class World:
         norm = np.linalg.norm(d, axis=1)
         d = d / np.where(norm > 0, norm, 1.0)[:, None]
         best = np.full(len(o), np.inf)
-        if len(self._cyl) or len(self._box) or len(self._sph):
+        if self._kinds:
             # A batch of the simulated LIDAR's rays shares one origin: most shapes are out of its reach.
             lo, hi = o[:, :2].min(axis=0), o[:, :2].max(axis=0)
-            for shapes, reach, cast in ((self._cyl, self._cyl_reach, _cylinders), (self._box, self._box_reach, _boxes),
-                                        (self._sph, self._sph_reach, _spheres)):
-                if len(shapes):
-                    near = shapes[self._within(reach, lo, hi, max_range_m)]
-                    if len(near):
-                        best = np.minimum(best, cast(o, d, near).min(axis=1))
+            for shapes, reach, cast in self._kinds:
+                near = shapes[self._within(reach, lo, hi, max_range_m)]
+                if len(near):
+                    best = np.minimum(best, cast(o, d, near).min(axis=1))
         if self.ground:
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = np.where(d[:, 2] < -_EPS, -o[:, 2] / d[:, 2], np.inf)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pathguard.testing import SimHarness
+from pathguard.testing import SimHarness, slower_speedups
 
 
 @pytest.mark.timeout(600)
@@ -16,7 +16,7 @@ async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passe
     from pathguard.configuration import Config
 
     cfg = Config()
-    for speedup in (25.0, 12.5, 6.25):  # again slower when the loop fell behind (a loaded machine: 10.3 m at 25x)
+    for speedup in slower_speedups(25.0):  # again slower when the loop fell behind (a loaded machine: 10.3 m at 25x)
         async with SimHarness("layouts/mast_near_tp", speedup=speedup, out_dir=tmp_path / f"x{speedup:g}") as h:
             assert await h.finished(timeout=120 * 25 / speedup)
             summary = h.summary()

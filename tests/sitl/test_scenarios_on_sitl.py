@@ -18,14 +18,14 @@ import pytest
 
 from pathguard.configuration import Config
 from pathguard.sim.scenario import load_scenario
-from pathguard.testing import ArduPlaneSitl, SimHarness
+from pathguard.testing import ArduPlaneSitl, SimHarness, slower_speedups
+from pathguard.testing.harness import SLOWEST_SPEEDUP
 
 # room for a flight flown again slower after its loop fell behind (fly_on_sitl)
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(400)]
 
 SPEEDUP = 15.0  # SITL keeps its clock at 15x on 2 cores beside the daemon (measured 15.1): checked below
 HONEST_FRACTION = 0.9  # SITL's own clock must run at least this fraction of the speedup the daemon assumes
-MIN_SPEEDUP = 5.0  # a flight fast-forwarded dishonestly is flown again slower, down to this
 _honest = {"speedup": SPEEDUP}  # the lowest speedup a flight of this session had to go down to
 # no_obstacle flies on SITL in test_fidelity.py, which asserts the same of it.
 SCENARIOS = ("figure6", "left_turn", "right_turn", "climb", "two_obstacles", "last_leg")
@@ -35,24 +35,23 @@ async def fly_on_sitl(name: str, sitl_binary, tmp_path, *, vehicle: bool = True,
                       speedup: float = SPEEDUP) -> tuple[dict, SimHarness, ArduPlaneSitl]:
     """``vehicle=False``: SITL's own plane.parm (22 m/s) instead of the scenario's [vehicle].
 
-    A flight fast-forwarded dishonestly is flown again at half the speedup, down to MIN_SPEEDUP, where it
-    stands: one whose event loop fell behind (summary ``loop_lag_ms.fast_forward_ok`` False: its p99 lag
+    A flight fast-forwarded dishonestly is flown again at half the speedup, down to 5x (``slower_speedups``),
+    where it stands: one whose event loop fell behind (summary ``loop_lag_ms.fast_forward_ok`` False: its p99 lag
     times the speedup over half the reaction time) shows a slower daemon than the one on an aircraft, and one
     in which SITL's clock ran under HONEST_FRACTION of the speedup a slower world than the daemon assumed;
     both are what a loaded machine makes of a flight. Later flights start at the speedup the last such one
     went down to."""
-    speedup = min(speedup, _honest["speedup"])  # the machine stays loaded for a while: start where it was honest
-    while True:
-        out = tmp_path / f"x{speedup:g}"
+    # the machine stays loaded for a while: start where the last dishonest flight had to go down to
+    for rung in slower_speedups(min(speedup, _honest["speedup"])):
+        out = tmp_path / f"x{rung:g}"
         summary, h, texts, rate, finished = await _fly_once(name, sitl_binary, out, vehicle=vehicle,
-                                                            config=config, speedup=speedup)
-        honest = summary["loop_lag_ms"]["fast_forward_ok"] and rate >= HONEST_FRACTION * speedup
-        if honest or speedup / 2 < MIN_SPEEDUP:
+                                                            config=config, speedup=rung)
+        if summary["loop_lag_ms"]["fast_forward_ok"] and rate >= HONEST_FRACTION * rung:
             break
-        speedup /= 2
-        _honest["speedup"] = speedup
+        if rung / 2 >= SLOWEST_SPEEDUP:  # the next rung
+            _honest["speedup"] = rung / 2
     assert finished, (out / "events.jsonl").read_text()[-3000:]
-    assert rate >= HONEST_FRACTION * speedup, f"SITL ran at {rate:.1f}x, the daemon assumed {speedup:g}x"
+    assert rate >= HONEST_FRACTION * rung, f"SITL ran at {rate:.1f}x, the daemon assumed {rung:g}x"
     return summary, h, texts
 
 

@@ -23,6 +23,7 @@ from pathguard.service.sim_flight import SimFlight
 from pathguard.sim.autopilot import SimAutopilot
 from pathguard.sim.home_world import place_scenario
 from pathguard.sim.scenario import load_scenario
+from pathguard.testing import slower_speedups
 
 SPEEDUP = 20.0
 CLEARANCE_TOLERANCE_M = 2.0  # closed-loop timing differs (left_turn, 3 runs: 9.0 m on both; figure6: 1.7-3.7 m)
@@ -61,7 +62,8 @@ def flight_summary(run: subprocess.Popen, out: Path, timeout_s: float = 150.0) -
     return json.loads(stdout)
 
 
-def fly_side_by_side(repo: Path, tmp_path: Path, ext: Path, base: Path, speedup: float) -> tuple[dict, dict]:
+def fly_side_by_side(repo: Path, tmp_path: Path, ext: Path, base: Path, speedup: float) -> tuple[dict, dict, str]:
+    """The external and the built-in flight, and the URL the external one was flown on."""
     port = free_udp_port()
     scenario = moved_home_scenario(repo, tmp_path, "left_turn")
     # The two flights side by side (each mostly waits on its simulated clock).
@@ -83,7 +85,7 @@ def fly_side_by_side(repo: Path, tmp_path: Path, ext: Path, base: Path, speedup:
                     run.kill()
             vehicle.terminate()
             vehicle.wait(10)
-    return external, builtin
+    return external, builtin, f"udpin://127.0.0.1:{port}"
 
 
 def events(out: Path, kind: str) -> list[dict]:
@@ -95,9 +97,9 @@ def events(out: Path, kind: str) -> list[dict]:
 def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     """Against `pathguard sim-vehicle` in its own process (Home elsewhere), left_turn flies as `pathguard sim` does.
     Flown again slower when either flight's event loop fell behind (a loaded machine: -2.0 m at 20x)."""
-    for speedup in (SPEEDUP, SPEEDUP / 2, SPEEDUP / 4):
+    for speedup in slower_speedups(SPEEDUP):
         ext, base = tmp_path / f"x{speedup:g}" / "external", tmp_path / f"x{speedup:g}" / "builtin"
-        external, builtin = fly_side_by_side(repo, tmp_path, ext, base, speedup)
+        external, builtin, url = fly_side_by_side(repo, tmp_path, ext, base, speedup)
         if external["loop_lag_ms"]["fast_forward_ok"] and builtin["loop_lag_ms"]["fast_forward_ok"]:
             break
     assert (True, True) == (builtin["completed"], external["completed"])
@@ -109,7 +111,7 @@ def test_external_autopilot_process_flies_like_the_built_in_one(repo, tmp_path):
     assert "01001" == events(base, "decision")[0]["bits"] == events(ext, "decision")[0]["bits"]
     assert abs(builtin["min_clearance_m"] - external["min_clearance_m"]) <= CLEARANCE_TOLERANCE_M
     assert abs(builtin["distance_m"] - external["distance_m"]) <= DISTANCE_TOLERANCE * builtin["distance_m"]
-    assert external["autopilot"].startswith("udpin://127.0.0.1:") and "built-in" == builtin["autopilot"]
+    assert url == external["autopilot"]
     for name in ("route.png", "events.jsonl", "summary.json"):
         assert (ext / name).stat().st_size > 0
     assert external == json.loads((ext / "summary.json").read_text())
