@@ -851,10 +851,14 @@ class DecisionTask:
         self.worker_hang_s = self.worker_slow_s = 0.0
         for attempt in (1, 2):
             self.events.emit("replan_requested", epoch=epoch, points=len(points), attempt=attempt)
+            restarts = self.worker.restarts
             try:
                 result = await self.worker.plan(job)
                 break
             except asyncio.CancelledError:
+                if self.worker.restarts != restarts:  # it failed on this job, and was restarted meanwhile
+                    self.events.emit("worker_failed", epoch=epoch, error=self.worker.last_failure,
+                                     restarts=self.worker.restarts, attempt=attempt)
                 # Superseded: a newer situation's flow replans; the worker stops this job at its next check.
                 self.events.emit("replan_cancelled", epoch=epoch, current=self.epoch)
                 raise

@@ -151,6 +151,7 @@ class PlannerWorker:
         self.jobs = 0
         self.kill_next_job = False  # fault injection: SIGKILL the process right after it takes the next job
         self.nice_error: str | None = None  # why the worker could not lower its priority, if it could not
+        self.last_failure: str | None = None  # why the last restart was needed
         self._reader: threading.Thread | None = None
         self._inbox: asyncio.Queue | None = None
         self._reader_stop: threading.Event | None = None
@@ -190,7 +191,8 @@ class PlannerWorker:
     async def plan(self, job: PlanJob) -> PlanResult:
         async with self._lock:
             if self._proc is None or not self._proc.is_alive():
-                await self._restart("dead")
+                self.last_failure = f"planner worker found dead before epoch {job.epoch}"
+                await self._restart_whole("dead")
             self._newest.value = job.epoch
             self.jobs += 1
             try:
@@ -206,8 +208,9 @@ class PlannerWorker:
                         return result
             except (TimeoutError, EOFError, OSError, BrokenPipeError) as exc:
                 reason = "hung" if isinstance(exc, TimeoutError) else "died"
-                await self._restart(reason)
-                raise WorkerUnavailable(f"planner worker {reason} on epoch {job.epoch}") from None
+                self.last_failure = f"planner worker {reason} on epoch {job.epoch}"
+                await self._restart_whole(reason)
+                raise WorkerUnavailable(self.last_failure) from None
             except asyncio.CancelledError:
                 # Our caller moved on: the job must not linger in the worker.
                 self._newest.value = -1
@@ -245,6 +248,24 @@ class PlannerWorker:
             self._inbox.put_nowait(item)  # every later read sees it too
             raise EOFError(f"planner worker pipe closed: {item.error!r}")
         return item
+
+    async def _restart_whole(self, reason: str) -> None:
+        """``_restart``, finished even when the caller is cancelled meanwhile (its job superseded by a newer
+        situation, whose replan needs this worker anyway): a restart cut short leaves a process whose hello
+        answers the next job, or one nobody owns. A second cancellation (a shutdown) cuts it short."""
+        task = asyncio.ensure_future(self._restart(reason))
+        try:
+            await asyncio.shield(task)
+        except asyncio.CancelledError:
+            if task.done():
+                raise
+            try:
+                await task
+            except asyncio.CancelledError:
+                task.cancel()
+            except WorkerUnavailable:
+                pass  # the next job starts it again; this caller has moved on
+            raise
 
     async def _restart(self, reason: str) -> None:
         """Stop and start again; a start that fails or times out is ``WorkerUnavailable`` (the caller's

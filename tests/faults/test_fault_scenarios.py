@@ -11,7 +11,7 @@ import pytest
 from pathguard.bench.faults import newest_epoch_flies
 from pathguard.configuration import load_config
 from pathguard.link.missions import compare_missions
-from pathguard.testing import SimHarness
+from pathguard.testing import SimHarness, slower_speedups
 
 FAULTS = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "faults"
 SPEEDUP = 25.0
@@ -21,13 +21,18 @@ def scenario(name: str) -> Path:
     return FAULTS / f"{name}.toml"
 
 
-async def fly(name: str | Path, tmp_path: Path, config=None) -> tuple[dict, SimHarness]:
-    async with SimHarness(name if isinstance(name, Path) else scenario(name), speedup=SPEEDUP, out_dir=tmp_path,
-                          config=config) as h:
-        assert await h.finished(timeout=90)
-        summary = h.write_report()
-        h.mission_on_sim = list(h.sim.mission_items())
-        h.last_verified = h.daemon.vehicle.last_verified_mission
+async def fly(name: str | Path, tmp_path: Path, config=None, *, honest: bool = False) -> tuple[dict, SimHarness]:
+    """One flight at SPEEDUP; ``honest``: flown again slower while its loop fell behind the simulated clock,
+    for a fault whose course depends on wall time (the worker's timeouts) against simulated time."""
+    for speedup in slower_speedups(SPEEDUP) if honest else [SPEEDUP]:
+        async with SimHarness(name if isinstance(name, Path) else scenario(name), speedup=speedup,
+                              out_dir=tmp_path / f"x{speedup:g}", config=config) as h:
+            assert await h.finished(timeout=90 * SPEEDUP / speedup)
+            summary = h.write_report()
+            h.mission_on_sim = list(h.sim.mission_items())
+            h.last_verified = h.daemon.vehicle.last_verified_mission
+        if summary["loop_lag_ms"]["fast_forward_ok"]:
+            break
     return summary, h
 
 
@@ -151,32 +156,43 @@ async def test_lidar_spikes_do_not_beat_the_debounce(tmp_path):
 # ---------------------------------------------------------------------------- planner worker
 
 
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("name", ["worker_kill", "worker_hang"])
 async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tmp_path, name):
     """A killed or hung SGA worker leaves the NN route in force; it is restarted, and the same
     situation's replan, asked again of the new worker, replaces the NN detour (unless TPs were
-    reached meanwhile: then its stale route is discarded and the NN route flies on)."""
-    summary, h = await fly(name, tmp_path)
+    reached meanwhile: then its stale route is discarded and the NN route flies on). When a newer
+    obstacle supersedes the failed replan while the worker restarts, the failure is still told and the
+    newer obstacle's replan is the restarted worker's."""
+    summary, h = await fly(name, tmp_path, honest=True)
     flown_ok(summary)
     failed = h.of_kind("worker_failed")
     assert [1] == [e["attempt"] for e in failed]
     assert summary["worker_restarts"] >= 1
     epoch = failed[0]["epoch"]
     k = kinds(h)
+    at = h.events.index
     nn = next(e for e in h.of_kind("nn_active") if e["epoch"] == epoch)
-    retried = next(e for e in h.of_kind("replan_requested") if (e["epoch"], e["attempt"]) == (epoch, 2))
+    retried = next((e for e in h.of_kind("replan_requested") if (e["epoch"], e["attempt"]) == (epoch, 2)), None)
+    if retried is None:
+        # Superseded while the worker restarted: a stale situation is not asked again; the newer one is.
+        cancelled = next(e for e in h.of_kind("replan_cancelled") if e["epoch"] == epoch)
+        assert at(failed[0]) < at(cancelled), cancelled
+        newer = next(e for e in h.of_kind("replan") if e["epoch"] > epoch and at(e) > at(cancelled))
+        flies = [e for e in h.of_kind("sga_active") + h.of_kind("replan_discarded") if e["epoch"] == newer["epoch"]]
+        assert flies and at(newer) < at(flies[0]), newer
+        return
     stale = [e for e in h.of_kind("replan_discarded") if e["epoch"] == epoch]
-    overtaken = [e for e in h.of_kind("replan_cancelled") if e["epoch"] == epoch and h.events.index(e) >
-                 h.events.index(retried)]
-    outcome = min((e for e in h.of_kind("sga_active") + stale + overtaken if e["epoch"] == epoch), key=h.events.index)
-    assert h.events.index(nn) < h.events.index(outcome)  # the NN route flew meanwhile
-    assert h.events.index(failed[0]) < h.events.index(retried) < h.events.index(outcome)
+    overtaken = [e for e in h.of_kind("replan_cancelled") if e["epoch"] == epoch and at(e) > at(retried)]
+    outcome = min((e for e in h.of_kind("sga_active") + stale + overtaken if e["epoch"] == epoch), key=at)
+    assert at(nn) < at(outcome)  # the NN route flew meanwhile
+    assert at(failed[0]) < at(retried) < at(outcome)
     superseded = outcome in stale and outcome["current"] != epoch  # the retry answered after a newer obstacle
     if outcome in overtaken or superseded:
         # A newer obstacle came while the retry ran: its own replan, by the restarted worker, flies.
-        assert any(h.events.index(e) > h.events.index(outcome) for e in h.of_kind("sga_active")), outcome
+        assert any(at(e) > at(outcome) for e in h.of_kind("sga_active")), outcome
     else:
-        assert "replan" in k[h.events.index(retried):h.events.index(outcome)]
+        assert "replan" in k[at(retried):at(outcome)]
     if outcome in stale and not superseded:
         assert "TPs reached meanwhile" == outcome["error"]
     if outcome in stale:

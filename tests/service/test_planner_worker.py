@@ -62,6 +62,36 @@ async def test_hung_worker_is_killed_after_deadline_and_margin():
         assert (await worker.plan(job(2))).ok
 
 
+@pytest.mark.parametrize("cancel_after_s", [0.0, 0.1])
+async def test_a_caller_cancelled_while_a_hung_worker_restarts_gets_a_started_worker(cancel_after_s):
+    """The hung job's caller is superseded while the replacement starts (a newer obstacle): the restart
+    still finishes before the cancellation comes through, so no process is left unowned and no hello is
+    left for the next job; the failure is kept for the caller to tell."""
+    import multiprocessing as mp
+    import time
+
+    from structlog.testing import capture_logs
+
+    async with PlannerWorker(margin_s=0.2) as worker:
+        first_pid = worker.pid
+        with capture_logs() as logs:
+            hung = asyncio.create_task(worker.plan(job(1, n=10, deadline_s=0.1, hang_s=30.0)))
+            t0 = time.monotonic()
+            while 0 == worker.restarts and worker.pid == first_pid and time.monotonic() - t0 < 10.0:
+                await asyncio.sleep(0.005)  # the restart has begun: the hung process is being stopped
+            await asyncio.sleep(cancel_after_s)
+            hung.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await hung
+            started = [e for e in logs if e["event"] == "worker_started"]
+        assert 1 == worker.restarts and 1 == len(started)
+        assert worker.pid not in (None, first_pid) and started[0]["pid"] == worker.pid
+        assert [worker.pid] == [p.pid for p in mp.active_children() if p.name == "pathguard-planner"]
+        assert "planner worker hung on epoch 1" == worker.last_failure
+        result = await worker.plan(job(2, n=10, deadline_s=0.1))
+    assert result.ok and 2 == result.epoch and 1 == worker.restarts
+
+
 async def test_worker_reports_planner_errors():
     """A job the planner rejects comes back as an error result, not a dead worker."""
     async with PlannerWorker(margin_s=2.0) as worker:
