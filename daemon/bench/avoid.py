@@ -285,6 +285,7 @@ class FlightResult:
     error: str
     wall_s: float
     by_kind: dict[str, dict[str, float | int | None]]  # kind -> collisions with it, min clearance to it
+    speedup: float = 0.0  # the speedup of the flight that stands (after any flown again slower)
 
     @property
     def tps_missed(self) -> int:
@@ -365,7 +366,23 @@ async def fly(scenario: Scenario, layout: dict[str, Any], *, speedup: float, con
         summary = flight.write_report(out) if out is not None else flight.summary()
     by_kind = _per_kind(flight, scenario, layout) if flight.events is not None else {}
     return FlightResult(seed, list(layout["kinds"]), summary, finished, failed, error,
-                        round(time.monotonic() - wall0, 1), by_kind)
+                        round(time.monotonic() - wall0, 1), by_kind, speedup)
+
+
+async def fly_honest(scenario: Scenario, layout: dict[str, Any], *, speedup: float, config: Any,
+                     out: Path | None = None, slowest: float | None = None) -> FlightResult:
+    """``fly``, again at half the speedup (down to SLOWEST_SPEEDUP) while its event loop fell behind the
+    simulated clock: a lagging daemon reacts later than the aircraft's would, and its collisions are the
+    machine's, not the daemon's. The last flight stands; its wall time counts every one flown."""
+    from pathguard.service.sim_flight import SLOWEST_SPEEDUP, slower_speedups
+
+    wall = 0.0
+    for rung in slower_speedups(speedup, SLOWEST_SPEEDUP if slowest is None else slowest):
+        result = await fly(scenario, layout, speedup=rung, config=config, out=out)
+        wall += result.wall_s
+        if _fast_forward_ok(result) is not False:
+            break
+    return replace(result, wall_s=round(wall, 1))
 
 
 def _fast_forward_ok(r: FlightResult) -> bool | None:
@@ -386,7 +403,7 @@ def report(results: Sequence[FlightResult], *, seed: int, speedup: float, wall_s
                "min_clearance_m": r.summary.get("min_clearance_m"), "tps_missed": r.tps_missed,
                "completed": bool(r.summary.get("completed")), "reason": r.reason,
                "collided_with": sorted(k for k, v in r.by_kind.items() if v["collisions"]),
-               "fast_forward_ok": _fast_forward_ok(r)}
+               "fast_forward_ok": _fast_forward_ok(r), "speedup": r.speedup}
         if r.error:
             row["error"] = r.error
         failures.append(row)
@@ -407,8 +424,11 @@ def report(results: Sequence[FlightResult], *, seed: int, speedup: float, wall_s
         "tps_missed": sum(r.tps_missed for r in results),
         "not_completed": sum(1 for r in results if not r.summary.get("completed")),
         "home_not_reached": sum(1 for r in results if not r.summary.get("home_reached")),
-        # flights whose event loop fell behind the simulated clock: they show a slower daemon than the aircraft's
+        # flights whose event loop fell behind the simulated clock (even at the slowest speedup): they show a
+        # slower daemon than the aircraft's
         "fast_forward_lagged": [r.seed for r in results if _fast_forward_ok(r) is False],
+        # flights that stand at a lower speedup than asked, flown again there after their loop fell behind
+        "flown_slower": {str(r.seed): r.speedup for r in results if r.speedup < speedup},
         "failures": failures, "by_kind": by_kind,
         "wall_s": round(wall_s, 1), "median_flight_wall_s": round(float(np.median(walls)), 1) if walls else None,
     }
@@ -418,7 +438,11 @@ def report(results: Sequence[FlightResult], *, seed: int, speedup: float, wall_s
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flights", type=int, default=20, help="flights to fly (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first flight; flight i uses seed + i (default 0)")
-    p.add_argument("--speedup", type=float, default=SPEEDUP, help=f"simulator speedup (default {SPEEDUP:g})")
+    p.add_argument("--speedup", type=float, default=SPEEDUP,
+                   help=f"simulator speedup (default {SPEEDUP:g}); a flight whose event loop fell behind is flown "
+                        "again at half of it, down to 5")
+    p.add_argument("--keep-speedup", action="store_true",
+                   help="fly every flight once at --speedup, even when its event loop fell behind")
     p.add_argument("--kinds", default=",".join(KINDS), metavar="K1,K2",
                    help=f"obstacle kinds to draw from (default all: {','.join(KINDS)})")
     p.add_argument("--max-tps", type=int, default=MAX_TPS,
@@ -478,18 +502,20 @@ def main(args: argparse.Namespace) -> int:
     results: list[FlightResult] = []
     for scenario, layout in generated:  # one after another: the flight already keeps both cores busy
         where = out / str(layout["seed"]) if out is not None else None
-        results.append(asyncio.run(fly(scenario, layout, speedup=args.speedup, config=cfg, out=where)))
+        flight = fly if args.keep_speedup else fly_honest
+        results.append(asyncio.run(flight(scenario, layout, speedup=args.speedup, config=cfg, out=where)))
     doc = report(results, seed=args.seed, speedup=args.speedup, wall_s=time.monotonic() - wall0)
     if args.json:
         common.print_json(doc)
         return 0
     common.say(f"{'seed':>5} {'tps':>3}  {'kinds':<34} {'coll':>4} {'clear m':>8} {'missed':>6} "
-               f"{'done':>4} {'wall s':>6}")
+               f"{'done':>4} {'wall s':>6} {'x':>5}")
     for r in results:
         s = r.summary
         clear = "-" if s.get("min_clearance_m") is None else f"{s['min_clearance_m']:.1f}"
         common.say(f"{r.seed:>5} {s.get('tps_planned', 0):>3}  {','.join(r.kinds):<34} {s.get('collisions', 0):>4} "
-                   f"{clear:>8} {r.tps_missed:>6} {'yes' if s.get('completed') else 'no':>4} {r.wall_s:>6.1f}")
+                   f"{clear:>8} {r.tps_missed:>6} {'yes' if s.get('completed') else 'no':>4} {r.wall_s:>6.1f} "
+                   f"{r.speedup:>5g}")
     c = doc["clearance_m"]
     common.say(f"{doc['flights']} flights: {doc['collisions']} collisions in {doc['flights_with_collision']} flights, "
                f"clearance p1 {c['p1']} m p50 {c['p50']} m min {c['min']} m, {doc['tps_missed']} TPs missed, "

@@ -56,6 +56,16 @@ log = get_logger("sim_flight")
 SAMPLE_S = 0.02  # wall period of the truth sampler (track, clearance)
 SIM_LAG_BUDGET_S = REACTION_S / 2  # loop lag p99 in simulated time a fast-forwarded flight may have: half the
 # reaction time every avoidance distance is sized with
+SLOWEST_SPEEDUP = 5.0  # where flying again slower stops: the flight at the last speedup stands
+
+
+def slower_speedups(start: float, slowest: float = SLOWEST_SPEEDUP) -> list[float]:
+    """``start`` and each half of it down to ``slowest``: the speedups a flight is flown at until its
+    summary says the fast-forward was honest (``loop_lag_ms.fast_forward_ok``); the last one stands."""
+    out = [float(start)]
+    while out[-1] / 2 >= slowest:
+        out.append(out[-1] / 2)
+    return out
 
 
 def box_corners(box: Any) -> np.ndarray:

@@ -19,8 +19,9 @@ instance and ports, fresh parameters, a Home and heading, a speedup; always ende
 ``NotifyListener`` is systemd's end of ``$NOTIFY_SOCKET`` for tests of ``pathguard run``.
 """
 
+from pathguard.service.sim_flight import slower_speedups
 from pathguard.sim.sitl import ArduPlaneSitl, SitlError, find_sitl_binary
-from pathguard.testing.harness import SimHarness, slower_speedups
+from pathguard.testing.harness import SimHarness
 from pathguard.testing.mavlink_tap import MavlinkTap
 from pathguard.testing.notify import NotifyListener
 

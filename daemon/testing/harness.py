@@ -10,17 +10,6 @@ from pathguard.configuration import Config
 from pathguard.service.sim_flight import SimFlight
 from pathguard.sim.scenario import Scenario
 
-SLOWEST_SPEEDUP = 5.0
-
-
-def slower_speedups(start: float, slowest: float = SLOWEST_SPEEDUP) -> list[float]:
-    """``start`` and each half of it down to ``slowest``: the speedups a test flies a flight at until its
-    summary says the fast-forward was honest (``loop_lag_ms.fast_forward_ok``); the last one stands."""
-    out = [float(start)]
-    while out[-1] / 2 >= slowest:
-        out.append(out[-1] / 2)
-    return out
-
 
 class SimHarness:
     """``async with SimHarness(scenario, speedup=K) as h``; ``await h.wait_for(kind)``, ``h.summary()``.

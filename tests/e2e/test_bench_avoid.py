@@ -143,17 +143,18 @@ def _bench(*args: str, timeout: float = 170.0) -> subprocess.CompletedProcess:
 def test_bench_avoid_reports_consistent_json():
     """A short flight through the CLI: the keys and their consistency, not zero collisions (the suite's
     time budget; the aggregation over flights is the same code for one as for many)."""
-    out = _bench("--flights", "1", "--seed", "7", "--max-tps", "3", "--json")
+    out = _bench("--flights", "1", "--seed", "7", "--max-tps", "3", "--keep-speedup", "--json")
     assert out.returncode == 0, out.stderr[-2000:]
     doc = json.loads(out.stdout)
     assert list(doc) == ["bench", "flights", "seed", "speedup", "collisions", "flights_with_collision", "clearance_m",
-                         "tps_missed", "not_completed", "home_not_reached", "fast_forward_lagged", "failures",
-                         "by_kind", "wall_s", "median_flight_wall_s"]
+                         "tps_missed", "not_completed", "home_not_reached", "fast_forward_lagged", "flown_slower",
+                         "failures", "by_kind", "wall_s", "median_flight_wall_s"]
     assert (doc["bench"], doc["flights"], doc["seed"], doc["speedup"]) == ("avoid", 1, 7, 25.0)
     assert isinstance(doc["collisions"], int) and doc["collisions"] >= doc["flights_with_collision"] >= 0
     assert doc["flights_with_collision"] <= doc["flights"] and doc["not_completed"] <= doc["flights"]
     assert 0 <= doc["home_not_reached"] <= doc["flights"] and doc["tps_missed"] >= 0
     assert doc["fast_forward_lagged"] in ([], [7])  # the flight's own loop_lag_ms.fast_forward_ok, by seed
+    assert {} == doc["flown_slower"]  # --keep-speedup: flown once, at 25x
     c = doc["clearance_m"]
     assert set(c) == {"p1", "p50", "min"} and all(isinstance(v, float) for v in c.values())
     assert c["min"] <= c["p1"] <= c["p50"]
@@ -162,7 +163,7 @@ def test_bench_avoid_reports_consistent_json():
         assert 7 == f["seed"] and f["reason"] in ("collision", "tps_missed", "timeout", "daemon_failed")
         assert set(f["kinds"]) <= set(KINDS) and f["tps_missed"] >= 0 and isinstance(f["completed"], bool)
         assert (f["reason"] == "collision") == (f["collisions"] > 0)
-        assert (f["fast_forward_ok"] is False) == (7 in doc["fast_forward_lagged"])
+        assert (f["fast_forward_ok"] is False) == (7 in doc["fast_forward_lagged"]) and 25.0 == f["speedup"]
     assert sum(f["collisions"] for f in doc["failures"]) == doc["collisions"]
     assert sum(f["tps_missed"] for f in doc["failures"]) == doc["tps_missed"]
     expected_kinds = set(generate(7, max_tps=3)[1]["kinds"])
@@ -171,6 +172,28 @@ def test_bench_avoid_reports_consistent_json():
         assert 1 == row["flights"] and 0 <= row["collisions"] <= doc["collisions"]
     assert sum(r["collisions"] for r in doc["by_kind"].values()) == doc["collisions"]
     assert doc["wall_s"] >= doc["median_flight_wall_s"] > 0
+
+
+@pytest.mark.parametrize("budget_s, stands_at", [(math.inf, 50.0), (0.0, 25.0)])
+async def test_a_flight_whose_loop_fell_behind_is_flown_again_slower_and_the_slower_flight_stands(
+        monkeypatch, tmp_path, budget_s, stands_at):
+    """The lag budget set so that every loop keeps up (inf) or none does (0): a flight that kept up is flown
+    once; one that fell behind again at half the speedup, to the slowest allowed, and that flight is the
+    one reported, lagging still, with the wall time of both."""
+    from pathguard.bench import avoid
+    from pathguard.configuration import Config
+    from pathguard.service import sim_flight
+
+    monkeypatch.setattr(sim_flight, "SIM_LAG_BUDGET_S", budget_s)
+    scenario, layout = generate(7, max_tps=3)
+    # 50x and 25x: what is tested is which flight stands, not how it flew
+    r = await avoid.fly_honest(scenario, layout, speedup=50.0, config=Config(), out=tmp_path, slowest=25.0)
+    assert stands_at == r.speedup and r.summary["loop_lag_ms"]["fast_forward_ok"] is (budget_s > 0)
+    assert stands_at == json.loads((tmp_path / "summary.json").read_text())["speedup"]  # its record is kept
+    doc = avoid.report([r], seed=7, speedup=50.0, wall_s=r.wall_s)
+    assert ({} if budget_s else {"7": 25.0}) == doc["flown_slower"]
+    assert ([] if budget_s else [7]) == doc["fast_forward_lagged"]
+    assert all(stands_at == f["speedup"] for f in doc["failures"])
 
 
 def test_bench_avoid_unknown_kind_is_a_usage_error():

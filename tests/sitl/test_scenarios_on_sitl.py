@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from pathguard.configuration import Config
+from pathguard.service.sim_flight import SLOWEST_SPEEDUP
 from pathguard.sim.scenario import load_scenario
 from pathguard.testing import ArduPlaneSitl, SimHarness, slower_speedups
-from pathguard.testing.harness import SLOWEST_SPEEDUP
 
 # room for a flight flown again slower after its loop fell behind (fly_on_sitl)
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(400)]
