@@ -60,6 +60,27 @@ class Peer:
 Receiver = Callable[[Peer, object], None]
 
 
+def _source_socket(sock: socket.socket, local_host: str, target_port: int) -> socket.socket:
+    """``sock`` bound to an ephemeral port that is not ``target_port``: the port a peer is told to listen on
+    may have been free a moment ago (a test picks it, then closes its probe), and the kernel can hand the same
+    one out again; a vehicle sending from it would take the listener's port (EADDRINUSE there) and talk to
+    itself. The taken socket is held while binding again, so the next port differs."""
+    held = []
+    try:
+        for _ in range(8):
+            sock.bind((local_host, 0))
+            if sock.getsockname()[1] != target_port:
+                return sock
+            held.append(sock)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.close()
+        raise OSError(errno.EADDRINUSE, f"no ephemeral UDP port other than {target_port}")
+    finally:
+        for h in held:
+            h.close()
+
+
 class Transport:
     """Non-blocking sockets polled by the simulator loop (one thread)."""
 
@@ -78,7 +99,8 @@ class Transport:
             if self.kind == "udpin":
                 sock.bind((host, port))
             else:
-                sock.bind(("0.0.0.0" if host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+                sock = _source_socket(sock, "0.0.0.0" if host not in ("127.0.0.1", "localhost") else "127.0.0.1",
+                                      port)
                 self._target = (host, port)
             sock.setblocking(False)
             self._udp = sock
