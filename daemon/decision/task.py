@@ -407,6 +407,14 @@ class DecisionTask:
             self.events.emit("plan_active", source="resume_checked", epoch=plan.epoch, retried=False)
 
     # ------------------------------------------------------------------ the loops
+    @staticmethod
+    def _still_wanted() -> None:
+        """Python 3.11's ``wait_for`` can swallow a cancellation that lands as its inner await completes
+        (fixed in 3.12): a loop that went on would hold its TaskGroup, and so the daemon's stop, forever."""
+        task = asyncio.current_task()
+        if task is not None and task.cancelling():
+            raise asyncio.CancelledError
+
     async def run(self) -> None:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self._sweep_loop(), name="decision-sweep")
@@ -423,6 +431,7 @@ class DecisionTask:
             except Exception as exc:  # one bad decision must not end the avoidance loop
                 log.exception("decision_error", error=str(exc))
                 self.events.emit("error", where="on_sweep", error=str(exc))
+            self._still_wanted()
 
     async def _state_loop(self) -> None:
         async for s in self.vehicle.states():
@@ -433,6 +442,7 @@ class DecisionTask:
                 self.events.emit("error", where="on_state", error=str(exc))
             if self.completed.is_set():
                 return
+            self._still_wanted()
 
     async def _tick_loop(self) -> None:
         while not self.completed.is_set():
@@ -442,6 +452,7 @@ class DecisionTask:
             except Exception as exc:
                 log.exception("tick_error", error=str(exc))
                 self.events.emit("error", where="on_tick", error=str(exc))
+            self._still_wanted()
 
     # ------------------------------------------------------------------ progress and pilot
     def on_state(self, s: VehicleState) -> None:

@@ -25,3 +25,26 @@ async def test_an_exception_on_one_vehicle_state_is_reported_and_the_flight_comp
         summary = h.summary()
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
     assert 1 == len(failures) == len(h.of_kind("error"))
+
+
+async def test_a_decision_loop_that_swallowed_its_cancellation_still_ends():
+    """Python 3.11's wait_for returns its result, and drops the cancellation, when both land together: the
+    loops check that their task is being cancelled after each round, so the daemon's stop cannot hang."""
+    import asyncio
+    import contextlib
+
+    import pytest
+
+    from pathguard.decision.task import DecisionTask
+
+    async def loop() -> None:
+        while True:
+            with contextlib.suppress(asyncio.CancelledError):  # swallowed, as that wait_for does
+                await asyncio.sleep(10.0)
+            DecisionTask._still_wanted()
+
+    task = asyncio.create_task(loop())
+    await asyncio.sleep(0)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await asyncio.wait_for(task, 2.0)
