@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
-import socket
 import statistics
 import time
 
 from pathguard.commands import common
+from pathguard.service.sim_flight import free_udp_port
 
 HELP = "autopilot link: upload+verify time for 20 and 200 items, reposition round trip p50/p99"
 
@@ -36,12 +36,6 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _pct(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
@@ -51,7 +45,7 @@ async def _run(cfg, repeats: int, commands: int) -> dict:
     from pathguard.link import Vehicle, build_mission_items
     from pathguard.sim.autopilot import SimAutopilot
 
-    port = _free_port()
+    port = free_udp_port()
     sim = SimAutopilot(f"udpout:127.0.0.1:{port}", warmup_s=0.5)
     sim.start()
     autopilot = dataclasses.replace(cfg.autopilot, url=f"udpin://127.0.0.1:{port}")

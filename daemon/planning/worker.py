@@ -259,12 +259,8 @@ class PlannerWorker:
         except asyncio.CancelledError:
             if task.done():
                 raise
-            try:
-                await task
-            except asyncio.CancelledError:
-                task.cancel()
-            except WorkerUnavailable:
-                pass  # the next job starts it again; this caller has moved on
+            with contextlib.suppress(WorkerUnavailable):  # the next job starts it again; this caller moved on
+                await task  # a second cancellation reaches the restart through this await
             raise
 
     async def _restart(self, reason: str) -> None:
