@@ -21,6 +21,10 @@ from pathguard.decision.obstacle_map import ObstacleMap, body_direction_enu
 from pathguard.link.state import VehicleState
 
 HORIZONTAL_SECTORS = ("head", "left", "right")
+# What feeds the map: the horizontal beams, and the up beam, whose return ahead and above is a body that
+# stands from the ground as far as anyone can tell (a tall wall's face it meets before the head does, turning
+# toward it). The down beam's returns off a roof below are not in the way of level flight.
+MAPPED_SECTORS = (*HORIZONTAL_SECTORS, "up")
 MAP_PERSIST_M = 5.0  # a return mapped must be within this of the one a tick before (not a spike)
 COURSE_WINDOW_S = 1.0  # the track over the ground is measured over this much flight
 TRACK_PASS_M = 5.0  # a mapped obstacle whose edge the track passes closer than this is on the track
@@ -115,7 +119,7 @@ class Sightings:
         return self._mapped_by.get(obstacle_id, "track")
 
     def map_returns(self, sweep: Any, s: VehicleState, now: float, *, flying: bool) -> None:
-        """Every return the horizontal beams hold for two ticks feeds the map (at the tick's rate, as
+        """Every return the horizontal beams and the up beam hold for two ticks feeds the map (at the tick's rate, as
         ArduPilot's AP_OADatabase throttles its feed), blocked or not: a wall passed on the side is
         mapped along its length, and a replan avoids what was seen, not only what was steered for.
         One tick's return alone (a spike) is not mapped."""
@@ -123,7 +127,7 @@ class Sightings:
         if not flying:
             self._returns = returns
             return
-        for name in HORIZONTAL_SECTORS:
+        for name in MAPPED_SECTORS:
             sector = sweep[name]
             if not sector.valid:
                 continue

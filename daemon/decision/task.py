@@ -63,7 +63,7 @@ from pathguard.link.state import PlaneMode, VehicleState, mode_name
 from pathguard.logs import get_logger
 from pathguard.planning import FlownSearch, plan_route, sga_params_from_config
 from pathguard.planning.flown import FlyingModel
-from pathguard.planning.flyable import RouteCheck
+from pathguard.planning.flyable import RouteCheck, flown_margin_m
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 from pathguard.report.events import EventLog
 from pathguard.report.stats import percentiles_ms
@@ -80,6 +80,10 @@ ROUTE_AHEAD_M = 150.0  # how far along the route in force the map is checked eac
 # ... for obstacles whose edge is further off than the head's block distance by this much flight: one
 # nearer is the head beam's to answer within the second (a new route racing its decision helps neither)
 ROUTE_LEAD_S = 1.0
+# A side left open (Table 1's nn_side) is flown both ways; the other is taken when its flight stays this much
+# further outside the keep-outs: the heuristics' side stands on a near tie.
+SIDE_BETTER_M = 2.0
+SIDE_FLOWN_TURNS = 4.0  # how far the detour is flown to compare its sides: the turn, and the leg after it
 SHORT_ROUTE_S = 1.0  # a route in force that leaves remaining TPs out this long is replaced
 
 
@@ -587,8 +591,9 @@ class DecisionTask:
     def _check_detour(self, s: VehicleState, flying: bool) -> None:
         """A turn in force whose path ahead (its temporary TPs, the TP it committed to) runs into an obstacle
         mapped since the turn began (a wall's next link, seen by a side beam as the turn swings along the
-        face): the turn is planned again at once round what is known now, on the same side, rather than
-        when the nose meets it (turning, the head beam points anywhere but along the path)."""
+        face, or the up beam: a tall face it meets before the head does): the turn is planned again at once
+        round what is known now, rather than when the nose meets it (turning, the head beam points anywhere
+        but along the path); on the same side while that is the same turn (``_same_turn``)."""
         m = self.manoeuvre
         if not flying or m is None or m.kind != "turn" or not math.isfinite(s.e_m):
             return
@@ -608,8 +613,23 @@ class DecisionTask:
         self.sightings.tell(obstacle, self.sightings.mapped_by(obstacle.id), edge_m, trigger="detour")
         sweep = self.reader.sweep
         self._start_flow(self.table.decide({**sweep.blocked, "head": True}), m.obstacles | {obstacle.id}, sweep, s,
-                         side=m.side, trigger="detour", obstacle=obstacle.id, along_m=round(edge_m, 1))
+                         side=m.side if self._same_turn(m, obstacle, s) else None, trigger="detour",
+                         obstacle=obstacle.id, along_m=round(edge_m, 1))
         self._tell()
+
+    def _same_turn(self, m: Manoeuvre, obstacle: Any, s: VehicleState) -> bool:
+        """Does a turn that meets ``obstacle`` keep its side? Yes round more of the same barrier (a wall's next
+        link), and while what it turns round is still ahead (the other side would cross it). Once that is
+        abeam or behind, a new obstacle is a new situation: its side is chosen as for any other (a wall's end
+        met turning toward it is passed round that end, not along its face)."""
+        if obstacle.id in self._barrier(m.obstacles):
+            return True
+        course = self.sightings.course(s, self.reading_clock())
+        if course is None:
+            return True
+        pos = np.array([s.e_m, s.n_m])
+        return any(float((np.array([o.x_m, o.y_m]) - pos) @ course) + o.radius_m > 0
+                   for o in self.obstacles.obstacles if o.id in m.obstacles)
 
     def _check_route(self, s: VehicleState, flying: bool) -> None:
         """The route in force, from where the aircraft is over the next ROUTE_AHEAD_M, passes a mapped
@@ -727,11 +747,13 @@ class DecisionTask:
         circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
         side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
-        if previous is not None and side in (None, previous.side) and (
-                ids <= previous.obstacles | self._barrier(previous.obstacles).keys()):
+        joined = previous is not None and ids <= previous.obstacles | self._barrier(previous.obstacles).keys()
+        if previous is not None and side in (None, previous.side) and joined:
             # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
             # (a building's next stretch of face, met as the turn swings along it): keep its side
             side = previous.side
+        # Table 1's side (a side beam blocked) and a barrier's side stand; any other is flown both ways
+        forced = not row.nn_side or (joined and side == previous.side)
         # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the track
         # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
         # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
@@ -746,6 +768,18 @@ class DecisionTask:
             - self.cfg.avoidance.safety_radius_m
         rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
                           face_m=face_m, course=course)
+        flown: dict[str, float] = {}
+        if not forced:
+            other = "left" if rr.side == "right" else "right"
+            alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy, other,
+                               self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
+            flown = {r.side: self._detour_margin(r, remaining_xy, s, course) for r in (rr, alt)}
+            # What is known decides first: the side whose flight stays further outside every mapped keep-out
+            # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped
+            # (the fan, the side beams, the track) decides a near tie.
+            cap = self.cfg.avoidance.safety_radius_m
+            if min(flown[other], cap) > min(flown[rr.side], cap) + SIDE_BETTER_M:
+                rr = alt
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         if keep_side is None or previous is None:
@@ -775,7 +809,8 @@ class DecisionTask:
             except (LinkError, TimeoutError) as exc:  # the NN route below still takes the aircraft round
                 self.events.emit("reflex_failed", epoch=epoch, error=str(exc))
             self.events.emit("reroute", epoch=epoch, side=rr.side, next_tp=self.labels[remaining[rr.next_tp]]
-                             if remaining else None, temporary=[[round(v, 1) for v in p] for p in rr.temporary_xy])
+                             if remaining else None, temporary=[[round(v, 1) for v in p] for p in rr.temporary_xy],
+                             **({"flown_margin_m": {k: round(v, 1) for k, v in flown.items()}} if flown else {}))
             # Tactical: the NN route's first legs (the detour and the TP it commits to, then Home), a
             # short mission that ArduPlane takes in a few 50 Hz loops, verified and flown in AUTO; the
             # whole route follows (the SGA one, or NN's if the worker has none) with the same first items.
@@ -832,6 +867,23 @@ class DecisionTask:
             for job in (reflex, worker_job):
                 if job is not None and not job.done():
                     job.cancel()
+
+    def _detour_margin(self, rr: Reroute, remaining_xy: np.ndarray, s: VehicleState, course: Any) -> float:
+        """The detour flown from where the aircraft is, at its speed over the ground, through its temporary
+        TPs toward the TP it rejoins at, over SIDE_FLOWN_TURNS turns and the sensor's range: how far outside
+        the keep-outs of everything mapped it stays (negative: inside). inf without a model of the flight."""
+        if self.flying is None or not math.isfinite(s.e_m):
+            return math.inf
+        ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
+        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
+        heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
+        check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
+                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading)
+        goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
+        points = np.vstack([self._position(s), rr.temporary_xy, goal])
+        bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
+        reach = SIDE_FLOWN_TURNS * model.turn_radius_m() + self.cfg.lidar.max_range_m
+        return flown_margin_m(points, check, bodies, reach)
 
     def _head_plan(self, plan: RoutePlan) -> RoutePlan:
         """``plan`` up to and including its first TP, then Home: the legs that must fly first."""

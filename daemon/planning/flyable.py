@@ -115,6 +115,16 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
                    pred.taken_pose)
 
 
+def flown_margin_m(points_xy: np.ndarray, check: RouteCheck, bodies: list[tuple[float, float, float]],
+                   max_m: float) -> float:
+    """``points_xy`` flown from the check's start over ``max_m``: the track's least distance outside any
+    body's keep-out (its mapped radius plus ``check.clearance_m``; negative: inside by that much). A keep-out
+    the aircraft is in at the start counts only once the track has left it."""
+    b = np.asarray(bodies, dtype=float).reshape(-1, 3)
+    return _fly(np.asarray(points_xy, dtype=float).reshape(-1, 2), check, b, b[:, 2] + check.clearance_m,
+                max_m=max_m).margin_m
+
+
 def _within(points: np.ndarray, horizon_m: float) -> int:
     """How many of ``points`` the horizon takes in (one past it, so the last leg is flown whole)."""
     cum = cumulative_m(points)

@@ -21,9 +21,9 @@ instance and ports, fresh parameters, a Home and heading, a speedup; always ende
 
 from pathguard.service.sim_flight import slower_speedups
 from pathguard.sim.sitl import ArduPlaneSitl, SitlError, find_sitl_binary
-from pathguard.testing.harness import SimHarness
+from pathguard.testing.harness import SimHarness, fly_honestly
 from pathguard.testing.mavlink_tap import MavlinkTap
 from pathguard.testing.notify import NotifyListener
 
 __all__ = ["ArduPlaneSitl", "MavlinkTap", "NotifyListener", "SimHarness", "SitlError", "find_sitl_binary",
-           "slower_speedups"]
+           "fly_honestly", "slower_speedups"]

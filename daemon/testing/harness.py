@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from pathguard.configuration import Config
-from pathguard.service.sim_flight import SimFlight
+from pathguard.service.sim_flight import SLOWEST_SPEEDUP, SimFlight, slower_speedups
 from pathguard.sim.scenario import Scenario
 
 
@@ -62,3 +62,24 @@ class SimHarness:
 
     def write_report(self, out_dir: str | Path | None = None) -> dict[str, Any]:
         return self.flight.write_report(out_dir)
+
+
+async def fly_honestly(scenario: str | Path | Scenario, out_dir: str | Path, *, speedup: float = 25.0,
+                       timeout_s: float = 120.0, config: Config | None = None, slowest: float = SLOWEST_SPEEDUP,
+                       keep: Callable[[SimHarness], None] | None = None) -> tuple[dict[str, Any], SimHarness]:
+    """Fly ``scenario`` to its end at ``speedup``, and again at half the speedup while its event loop fell
+    behind the simulated clock (``loop_lag_ms.fast_forward_ok``), down to ``slowest`` (``speedup``: flown once):
+    on a loaded machine a flight fast-forwarded dishonestly reacts late in simulated time. Gives the report
+    (``write_report``; each try in ``out_dir/x<speedup>``) and the harness of the flight that stands; ``keep(h)``
+    runs before it closes (to read the simulator's own state). ``timeout_s``: wall seconds at ``speedup``,
+    scaled for the slower tries."""
+    for rung in slower_speedups(speedup, slowest):
+        async with SimHarness(scenario, speedup=rung, out_dir=Path(out_dir) / f"x{rung:g}", config=config) as h:
+            if not await h.finished(timeout=timeout_s * speedup / rung):
+                raise TimeoutError(f"{scenario}: not finished in {timeout_s * speedup / rung:.0f} s at {rung:g}x")
+            summary = h.write_report()
+            if keep is not None:
+                keep(h)
+        if summary["loop_lag_ms"]["fast_forward_ok"]:
+            break
+    return summary, h

@@ -114,6 +114,23 @@ def test_returns_are_mapped_when_held_two_ticks_in_flight_only() -> None:
     assert not ground.map.obstacles
 
 
+def test_the_up_beams_return_ahead_maps_a_body_standing_from_the_ground_and_the_down_beams_does_not() -> None:
+    """The up beam (45 degrees above the nose) meets a tall wall's face at 36 m: 25 m ahead and 25 m above.
+    That face stands from the ground as far as anyone can tell, so it is mapped where the aircraft flies;
+    a roof below, met by the down beam, is not in the way of level flight."""
+    rig = Rig()
+    for t in (0.0, 0.1):
+        rig.sightings.map_returns(sweep(up=36.0, down=30.0), NORTH, t, flying=True)
+    (o,) = rig.map.obstacles
+    ahead = 36.0 * np.cos(np.radians(45.0))
+    assert abs(o.x_m) < 1.0 and ahead < o.y_m < ahead + o.radius_m + 1.0  # behind the face, on the nose's line
+    assert 0.0 == o.base_m and o.top_m > 50.0 + 36.0 * np.sin(np.radians(45.0))  # ground up, past the face seen
+    assert ["up"] == [e["sector"] for e in rig.events.of_kind("obstacle_mapped")]
+    course = np.array([0.0, 1.0])
+    found = rig.sightings.on_track(NORTH, course, 40.0, set())
+    assert found is not None and found[0].id == o.id  # on the track: the decision can act before the head meets it
+
+
 def test_a_mapped_obstacle_on_the_track_ahead_is_found_within_reach() -> None:
     rig = Rig()
     rig.sightings.map_returns(sweep(left=60.0), NORTH, 0.0, flying=True)

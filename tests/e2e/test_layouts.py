@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pathguard.testing import SimHarness, slower_speedups
+from pathguard.testing import SimHarness, fly_honestly
 
 
 @pytest.mark.timeout(600)
@@ -16,12 +16,7 @@ async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passe
     from pathguard.configuration import Config
 
     cfg = Config()
-    for speedup in slower_speedups(25.0):  # again slower when the loop fell behind (a loaded machine: 10.3 m at 25x)
-        async with SimHarness("layouts/mast_near_tp", speedup=speedup, out_dir=tmp_path / f"x{speedup:g}") as h:
-            assert await h.finished(timeout=120 * 25 / speedup)
-            summary = h.summary()
-        if summary["loop_lag_ms"]["fast_forward_ok"]:
-            break
+    summary, h = await fly_honestly("layouts/mast_near_tp", tmp_path)  # lagging at 25x on a loaded machine: 10.3 m
     assert summary["home_reached"] and summary["tps_planned"] == len(summary["tps_visited"]), summary
     # 14.9-17.5 m over seven flights (the turn past the aim comes within a metre of the margin): 1 m of room
     assert 0 == summary["collisions"] and summary["min_clearance_m"] >= cfg.avoidance.safety_radius_m - 1.0, summary
@@ -68,3 +63,28 @@ async def test_a_route_in_force_that_leaves_tps_out_is_replaced_before_the_missi
     assert summary["completed"] and summary["home_reached"], summary
     assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
 
+
+
+async def test_a_reroute_flies_both_sides_and_takes_the_one_that_stays_out_of_the_keep_outs(tmp_path):
+    """tower_before_wall_end: a tower on leg Home -> TP1 and, 50 m beyond it, the end of a tall wall where the
+    turn round the tower swings. Where Table 1 leaves the side open, the detour is flown both ways from where
+    the aircraft is, at its speed over the ground, against everything mapped: a side whose flight enters a
+    keep-out gives way to one that stays further out, so what is known decides before what the beams hint of
+    what is not. Before that (the side from the fan, the track and the TP alone, a new obstacle met in a turn
+    passed on the turn's side, the up beam not mapped) it ended in the wall: -3.0 to -3.5 m in three runs at
+    10x; since, 8.4-8.9 m in five (the wall's far end passed on the way back to Home)."""
+    from pathguard.configuration import Config
+    from pathguard.decision.task import SIDE_BETTER_M
+
+    summary, h = await fly_honestly("layouts/tower_before_wall_end", tmp_path)
+    assert summary["completed"] and summary["home_reached"] and 0 == summary["collisions"], summary
+    assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
+    assert not h.of_kind("error"), h.of_kind("error")[:3]
+    flown = [e for e in h.of_kind("reroute") if "flown_margin_m" in e]
+    assert flown, h.of_kind("reroute")
+    safety = Config().avoidance.safety_radius_m
+    for e in flown:  # the side taken never flies clearly closer to what is mapped than the other would have
+        margins = e["flown_margin_m"]
+        other = "left" if e["side"] == "right" else "right"
+        assert min(margins[e["side"]], safety) >= min(margins[other], safety) - SIDE_BETTER_M, e
+    assert summary["min_clearance_m"] >= safety / 2, summary

@@ -11,7 +11,8 @@ import pytest
 from pathguard.bench.faults import newest_epoch_flies
 from pathguard.configuration import load_config
 from pathguard.link.missions import compare_missions
-from pathguard.testing import SimHarness, slower_speedups
+from pathguard.service.sim_flight import SLOWEST_SPEEDUP
+from pathguard.testing import SimHarness, fly_honestly
 
 FAULTS = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "faults"
 SPEEDUP = 25.0
@@ -24,16 +25,12 @@ def scenario(name: str) -> Path:
 async def fly(name: str | Path, tmp_path: Path, config=None, *, honest: bool = False) -> tuple[dict, SimHarness]:
     """One flight at SPEEDUP; ``honest``: flown again slower while its loop fell behind the simulated clock,
     for a fault whose course depends on wall time (the worker's timeouts) against simulated time."""
-    for speedup in slower_speedups(SPEEDUP) if honest else [SPEEDUP]:
-        async with SimHarness(name if isinstance(name, Path) else scenario(name), speedup=speedup,
-                              out_dir=tmp_path / f"x{speedup:g}", config=config) as h:
-            assert await h.finished(timeout=90 * SPEEDUP / speedup)
-            summary = h.write_report()
-            h.mission_on_sim = list(h.sim.mission_items())
-            h.last_verified = h.daemon.vehicle.last_verified_mission
-        if summary["loop_lag_ms"]["fast_forward_ok"]:
-            break
-    return summary, h
+    def keep(h: SimHarness) -> None:
+        h.mission_on_sim = list(h.sim.mission_items())
+        h.last_verified = h.daemon.vehicle.last_verified_mission
+
+    return await fly_honestly(name if isinstance(name, Path) else scenario(name), tmp_path, speedup=SPEEDUP,
+                              timeout_s=90, config=config, slowest=SLOWEST_SPEEDUP if honest else SPEEDUP, keep=keep)
 
 
 def flown_ok(summary: dict) -> None:

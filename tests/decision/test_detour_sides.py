@@ -1,0 +1,66 @@
+"""Which side a detour takes when Table 1 leaves it open: each side flown from where the aircraft is, and a
+turn that meets something new keeping its side only while what it turns round is still ahead."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pathguard.configuration import Config
+from pathguard.decision.reroute import plan_reroute
+from pathguard.decision.task import DecisionTask, Manoeuvre
+from pathguard.link.state import VehicleState
+from pathguard.planning.flown import FlyingModel
+from pathguard.report.events import EventLog
+
+NOW = 10.0
+
+
+def task_with(obstacles: list[tuple[float, float, float]]) -> DecisionTask:
+    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(),
+                        tps_xy=np.zeros((0, 2)), labels=[], reading_clock=lambda: NOW, speedup=10.0)
+    task.flying = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    task.obstacles.restore([{"id": i + 1, "x_m": x, "y_m": y, "radius_m": r, "base_m": 0.0, "top_m": 100.0}
+                            for i, (x, y, r) in enumerate(obstacles)], NOW)
+    return task
+
+
+def flying_north(task: DecisionTask, n_m: float) -> VehicleState:
+    """The aircraft at (0, ``n_m``) after a second flown north at 10 m/s (the track the course is taken from)."""
+    for dt in (-1.0, -0.5, 0.0):
+        task.sightings.course(VehicleState(e_m=0.0, n_m=n_m + 10.0 * dt), NOW + dt)
+    return VehicleState(e_m=0.0, n_m=n_m, alt_rel_m=50.0, heading_deg=0.0, groundspeed_m_s=10.0)
+
+
+def test_each_side_of_a_detour_is_flown_against_everything_mapped():
+    """A tower on the nose 40 m ahead, and a wall's end off to the left: the left detour's flight swings into
+    the wall's keep-out, the right one stays out of every keep-out (it grazes the tower's by 0.1 m)."""
+    task = task_with([(0.0, 40.0, 8.0), (-70.0, 50.0, 10.0)])
+    s = flying_north(task, 0.0)
+    goal, north = np.array([[0.0, 200.0]]), np.array([0.0, 1.0])
+    offset = task.cfg.avoidance.temp_tp_offset_m
+
+    def detour(side: str, at: VehicleState = s) -> float:
+        rr = plan_reroute((0.0, 0.0), 0.0, (0.0, 40.0, 23.0), goal, side, offset, course=north)
+        return task._detour_margin(rr, goal, at, north)
+
+    left, right = detour("left"), detour("right")
+    assert left < -5.0 and right > -1.0, (left, right)
+    # flown at the speed over the ground: a tailwind's wider turn goes deeper in
+    assert detour("left", VehicleState(e_m=0.0, n_m=0.0, heading_deg=0.0, groundspeed_m_s=16.0)) < left
+    task.flying = None  # no model of the aircraft's flight: nothing to compare
+    assert math.isinf(detour("left"))
+
+
+def test_a_turn_keeps_its_side_round_its_barrier_and_while_what_it_turns_round_is_ahead():
+    tower, beyond, link = 1, 2, 3
+    task = task_with([(0.0, 40.0, 8.0), (-40.0, 120.0, 10.0), (20.0, 60.0, 10.0)])
+    turn = Manoeuvre("turn", 1, {tower}, NOW, side="left")
+    by_id = {o.id: o for o in task.obstacles.obstacles}
+    # short of the tower: the other side would cross it
+    assert task._same_turn(turn, by_id[beyond], flying_north(task, 10.0))
+    # past it (abeam and behind): something new beyond is a new situation ...
+    assert not task._same_turn(turn, by_id[beyond], flying_north(task, 60.0))
+    # ... but not what joins it with no gap the aircraft could fly through (a wall's next link)
+    assert task._same_turn(turn, by_id[link], flying_north(task, 60.0))
