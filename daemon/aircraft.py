@@ -54,6 +54,10 @@ class Aircraft:
         return avoid_distance_m(speed_m_s, self.bank_deg(speed_m_s), clearance_m, obstacle_radius_m,
                                 radius_m=self.turn_radius_m(speed_m_s))
 
+    def wall_distance_m(self, speed_m_s: float, clearance_m: float) -> float:
+        return wall_distance_m(speed_m_s, self.bank_deg(speed_m_s), clearance_m,
+                               radius_m=self.turn_radius_m(speed_m_s))
+
     def max_speed_for_range(self, range_m: float, clearance_m: float,
                             obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
         return _fastest(range_m, lambda v: self.avoid_distance_m(v, clearance_m, obstacle_radius_m))
@@ -110,6 +114,17 @@ def avoid_distance_m(speed_m_s: float, bank_deg: float, clearance_m: float,
     return reaction_distance_m(speed_m_s, bank_deg) - r + math.sqrt((r + clearance_m + radius) ** 2 - radius ** 2)
 
 
+def wall_distance_m(speed_m_s: float, bank_deg: float, clearance_m: float, *, radius_m: float | None = None) -> float:
+    """How far ahead a face met square on (a wall, a building wider than the turn) must be seen for a turn to
+    pass along it by ``clearance_m``: the reaction distance, then a quarter circle of radius R until the
+    aircraft flies along the face, d + R + c (``avoid_distance_m`` as the obstacle's radius grows without
+    bound). ``radius_m``: R when not the bank limit's (``Aircraft``)."""
+    if speed_m_s <= 0:
+        return 0.0
+    radius = turn_radius_m(speed_m_s, bank_deg) if radius_m is None else radius_m
+    return reaction_distance_m(speed_m_s, bank_deg) + radius + clearance_m
+
+
 def max_speed_for_range(range_m: float, bank_deg: float, clearance_m: float,
                         obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
     """The highest speed at which an obstacle first seen at ``range_m`` can still be turned away from."""
@@ -163,6 +178,30 @@ class SpeedPlan:
         """Can the target (or cruise) speed be protected by the sensor at all?"""
         return (self.target_m_s or self.cruise_m_s) <= self.allowed_m_s + 1e-6
 
+    @property
+    def flown_m_s(self) -> float:
+        return self.target_m_s if self.target_m_s is not None else self.cruise_m_s
+
+    @property
+    def wall_clearance_m(self) -> float:
+        """How far from a face met square on at the sensor's range a turn at the flown speed stays (a wall
+        is not what the plan's speed is sized for: one return says nothing of its width)."""
+        return self.clearance_m + self.range_m - self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m)
+
+    def wall_text(self) -> str:
+        a, v = self.aircraft, self.flown_m_s
+        text = f"a wall met square on needs {a.wall_distance_m(v, self.clearance_m):.0f} m at {v:g} m/s"
+        if self.wall_clearance_m >= self.clearance_m:
+            return text
+        return f"{text}: passed by {max(0.0, self.wall_clearance_m):.0f} m"
+
+    def summary(self) -> dict[str, object]:
+        """The plan as the ``speed_plan`` event and ``check-config --json`` give it."""
+        return {"text": self.describe(), "allowed_m_s": round(self.allowed_m_s, 1), "target_m_s": self.target_m_s,
+                "protected": self.protected,
+                "wall_needs_m": round(self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m), 1),
+                "wall_clearance_m": round(self.wall_clearance_m, 1)}
+
     def describe(self) -> str:
         a = self.aircraft
         need = a.avoid_distance_m(self.cruise_m_s, self.clearance_m)
@@ -170,14 +209,14 @@ class SpeedPlan:
                 f"(turns of {a.turn_radius_m(self.cruise_m_s):.0f} m) a head-on obstacle needs {need:.0f} m "
                 f"to pass by {self.clearance_m:g} m; the sensor gives {self.range_m:g} m")
         if self.target_m_s is None:
-            return f"{head}: cruise is safe"
+            return f"{head}: cruise is safe; {self.wall_text()}"
         if not self.protected:
             v = self.target_m_s  # slower than the speed of the shortest turn, stall prevention takes bank away
             slowest = f"the aircraft's minimum {v:g} m/s" if v <= a.airspeed_min_m_s + 1e-6 else \
                 f"{v:g} m/s, the speed of its shortest turn,"
             return (f"{head}: even {slowest} needs "
-                    f"{a.avoid_distance_m(self.target_m_s, self.clearance_m):.0f} m; flying at it")
-        return f"{head}: flying at {self.target_m_s:.1f} m/s"
+                    f"{a.avoid_distance_m(self.target_m_s, self.clearance_m):.0f} m; flying at it; {self.wall_text()}")
+        return f"{head}: flying at {self.target_m_s:.1f} m/s; {self.wall_text()}"
 
 
 def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedPlan:

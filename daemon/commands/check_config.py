@@ -36,8 +36,7 @@ def main(args: argparse.Namespace) -> int:
         common.print_json({"source": cfg.source,
                            **{f.name: dataclasses.asdict(getattr(cfg, f.name))
                               for f in dataclasses.fields(cfg) if f.name != "source"},
-                           "speed_plan": {"text": plan.describe(), "allowed_m_s": round(plan.allowed_m_s, 1),
-                                          "target_m_s": plan.target_m_s, "protected": plan.protected}})
+                           "speed_plan": plan.summary()})
     else:
         common.say(f"# effective configuration from {cfg.source}")
         common.say(f"# speed for this sensor ([aircraft], [lidar] max_range_m): {plan.describe()}")

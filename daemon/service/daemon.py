@@ -183,8 +183,7 @@ class Daemon:
                 plan = self.speed.plan
                 if not plan.protected:  # the event below logs it at info too
                     log.warning("speed_plan", text=plan.describe())
-                self.events.emit("speed_plan", text=plan.describe(), allowed_m_s=round(plan.allowed_m_s, 1),
-                                 target_m_s=plan.target_m_s, protected=plan.protected)
+                self.events.emit("speed_plan", **plan.summary())
                 await self._fly(vehicle, worker, stop)
             finally:
                 if self.decision is not None:

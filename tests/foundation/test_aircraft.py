@@ -13,6 +13,7 @@ from pathguard.aircraft import (
     max_speed_for_range,
     reaction_distance_m,
     turn_radius_m,
+    wall_distance_m,
 )
 
 
@@ -51,6 +52,21 @@ def test_a_turn_begun_at_the_avoid_distance_passes_by_the_clearance_when_flown(s
     ahead = avoid_distance_m(speed, bank, clearance, obstacle_radius_m=radius)
     assert clearance == pytest.approx(flown_closest_approach(speed, bank, ahead, radius), abs=0.05)
     assert flown_closest_approach(speed, bank, ahead - 5.0, radius) < clearance - 0.5
+
+
+@pytest.mark.parametrize(("speed", "bank", "clearance"), [(10.0, 45.0, 15.0), (22.0, 65.0, 10.0), (14.0, 30.0, 5.0)])
+def test_a_wall_met_square_on_needs_the_reaction_a_turn_radius_and_the_clearance(speed, bank, clearance):
+    """Flown: a face square across the track, seen at the wall distance, is passed by the clearance (the
+    quarter turn leaves the aircraft flying along it), and from 5 m closer by 5 m less; the tower formula
+    tends to it as the obstacle grows."""
+    ahead = wall_distance_m(speed, bank, clearance)
+    d, r_turn = reaction_distance_m(speed, bank), turn_radius_m(speed, bank)
+    angle = np.linspace(0.0, math.pi / 2, 4000)
+    furthest = d + r_turn * np.sin(angle).max()  # how far toward the face the straight-then-turn path reaches
+    assert clearance == pytest.approx(ahead - furthest, abs=1e-6)
+    assert ahead == pytest.approx(d + r_turn + clearance)
+    assert avoid_distance_m(speed, bank, clearance, obstacle_radius_m=1e5) == pytest.approx(ahead, abs=0.05)
+    assert avoid_distance_m(speed, bank, clearance, obstacle_radius_m=10.0) < ahead
 
 
 def test_max_speed_for_a_sensor_range_is_the_inverse():

@@ -59,7 +59,8 @@ def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
                     "navl1_period_s = 15.0\n")
     text = run_cli("check-config", str(fast)).stdout
     assert ("at 22 m/s with 65 deg bank and NAVL1_PERIOD 15 s (turns of 35 m) a head-on obstacle needs 67 m to "
-            "pass by 15 m; the sensor gives 38 m: flying at 11.1 m/s") in text
+            "pass by 15 m; the sensor gives 38 m: flying at 11.1 m/s; a wall met square on needs 41 m at 11.1 m/s: "
+            "passed by 12 m") in text
     short = tmp_path / "short.toml"
     short.write_text(fast.read_text() + "[lidar]\nmax_range_m = 34.0\n")
     assert ("the sensor gives 32.3 m: even 11 m/s, the speed of its shortest turn, needs 38 m; flying at it"
@@ -68,6 +69,8 @@ def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
     roomy.write_text(fast.read_text() + "[lidar]\nmax_range_m = 55.0\n")
     plan = json.loads(run_cli("check-config", "--json", str(roomy)).stdout)["speed_plan"]
     assert plan["protected"] and 10.0 < plan["target_m_s"] < 22.0
+    # sized for a tower, the speed a longer sensor allows still leaves a wall met square on less room
+    assert plan["wall_needs_m"] > 0.95 * 55.0 and plan["wall_clearance_m"] < 15.0, plan
 
 
 def test_check_config_error_exits_2_with_message(tmp_path):
