@@ -769,17 +769,20 @@ class DecisionTask:
         rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
                           face_m=face_m, course=course)
         flown: dict[str, float] = {}
+        # What is known decides first: the side whose flight stays further outside every mapped keep-out
+        # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped (the
+        # fan, the side beams, the track) decides a near tie. A side that stays a safety radius out needs no
+        # other flown (the reflex waits on this: ~1.2 ms a side).
+        cap = self.cfg.avoidance.safety_radius_m
         if not forced:
-            other = "left" if rr.side == "right" else "right"
-            alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy, other,
-                               self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
-            flown = {r.side: self._detour_margin(r, remaining_xy, s, course) for r in (rr, alt)}
-            # What is known decides first: the side whose flight stays further outside every mapped keep-out
-            # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped
-            # (the fan, the side beams, the track) decides a near tie.
-            cap = self.cfg.avoidance.safety_radius_m
-            if min(flown[other], cap) > min(flown[rr.side], cap) + SIDE_BETTER_M:
-                rr = alt
+            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course)
+            if mine < cap:
+                other = "left" if rr.side == "right" else "right"
+                alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
+                                   other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
+                flown[other] = self._detour_margin(alt, remaining_xy, s, course)
+                if min(flown[other], cap) > mine + SIDE_BETTER_M:
+                    rr = alt
         if previous is not None and side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         if keep_side is None or previous is None:

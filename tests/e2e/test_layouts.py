@@ -86,5 +86,8 @@ async def test_a_reroute_flies_both_sides_and_takes_the_one_that_stays_out_of_th
     for e in flown:  # the side taken never flies clearly closer to what is mapped than the other would have
         margins = e["flown_margin_m"]
         other = "left" if e["side"] == "right" else "right"
+        if other not in margins:  # the side taken stays a safety radius out: the other was not flown
+            assert margins[e["side"]] >= safety, e
+            continue
         assert min(margins[e["side"]], safety) >= min(margins[other], safety) - SIDE_BETTER_M, e
     assert summary["min_clearance_m"] >= safety / 2, summary
