@@ -783,7 +783,7 @@ class DecisionTask:
                 flown[other] = self._detour_margin(alt, remaining_xy, s, course)
                 if min(flown[other], cap) > mine + SIDE_BETTER_M:
                     rr = alt
-        if previous is not None and side == previous.side and previous.next_tp in remaining:
+        if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         if keep_side is None or previous is None:
             # The detour trigger plans the turn in force again (what the side beams mapped since): the same
