@@ -163,11 +163,16 @@ class SpeedPlan:
         return self.aircraft.airspeed_cruise_m_s
 
     @property
+    def flown_m_s(self) -> float:
+        """The airspeed the plan flies: its target, or cruise."""
+        return self.target_m_s if self.target_m_s is not None else self.cruise_m_s
+
+    @property
     def floor_m_s(self) -> float:
         """The slowest a limit may go (0.1 m/s steps): the shortest turn's speed, at least AIRSPEED_MIN, at most
         the plan's own speed."""
-        own = self.target_m_s if self.target_m_s is not None else self.cruise_m_s
-        return max(self.aircraft.airspeed_min_m_s, min(own, math.ceil(self.tightest_m_s * 10.0 - 1e-6) / 10.0))
+        return max(self.aircraft.airspeed_min_m_s,
+                   min(self.flown_m_s, math.ceil(self.tightest_m_s * 10.0 - 1e-6) / 10.0))
 
     @property
     def bank_deg(self) -> float:
@@ -176,30 +181,23 @@ class SpeedPlan:
     @property
     def protected(self) -> bool:
         """Can the target (or cruise) speed be protected by the sensor at all?"""
-        return (self.target_m_s or self.cruise_m_s) <= self.allowed_m_s + 1e-6
+        return self.flown_m_s <= self.allowed_m_s + 1e-6
 
     @property
-    def flown_m_s(self) -> float:
-        return self.target_m_s if self.target_m_s is not None else self.cruise_m_s
+    def wall_needs_m(self) -> float:
+        """How far ahead a face met square on must be seen at the flown speed (a wall is not what the plan's
+        speed is sized for: one return says nothing of its width)."""
+        return self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m)
 
     @property
     def wall_clearance_m(self) -> float:
-        """How far from a face met square on at the sensor's range a turn at the flown speed stays (a wall
-        is not what the plan's speed is sized for: one return says nothing of its width)."""
-        return self.clearance_m + self.range_m - self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m)
-
-    def wall_text(self) -> str:
-        a, v = self.aircraft, self.flown_m_s
-        text = f"a wall met square on needs {a.wall_distance_m(v, self.clearance_m):.0f} m at {v:g} m/s"
-        if self.wall_clearance_m >= self.clearance_m:
-            return text
-        return f"{text}: passed by {max(0.0, self.wall_clearance_m):.0f} m"
+        """How far from such a face, seen at the sensor's range, a turn at the flown speed stays."""
+        return self.clearance_m + self.range_m - self.wall_needs_m
 
     def summary(self) -> dict[str, object]:
         """The plan as the ``speed_plan`` event and ``check-config --json`` give it."""
         return {"text": self.describe(), "allowed_m_s": round(self.allowed_m_s, 1), "target_m_s": self.target_m_s,
-                "protected": self.protected,
-                "wall_needs_m": round(self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m), 1),
+                "protected": self.protected, "wall_needs_m": round(self.wall_needs_m, 1),
                 "wall_clearance_m": round(self.wall_clearance_m, 1)}
 
     def describe(self) -> str:
@@ -209,14 +207,18 @@ class SpeedPlan:
                 f"(turns of {a.turn_radius_m(self.cruise_m_s):.0f} m) a head-on obstacle needs {need:.0f} m "
                 f"to pass by {self.clearance_m:g} m; the sensor gives {self.range_m:g} m")
         if self.target_m_s is None:
-            return f"{head}: cruise is safe; {self.wall_text()}"
-        if not self.protected:
+            speed = "cruise is safe"
+        elif not self.protected:
             v = self.target_m_s  # slower than the speed of the shortest turn, stall prevention takes bank away
             slowest = f"the aircraft's minimum {v:g} m/s" if v <= a.airspeed_min_m_s + 1e-6 else \
                 f"{v:g} m/s, the speed of its shortest turn,"
-            return (f"{head}: even {slowest} needs "
-                    f"{a.avoid_distance_m(self.target_m_s, self.clearance_m):.0f} m; flying at it; {self.wall_text()}")
-        return f"{head}: flying at {self.target_m_s:.1f} m/s; {self.wall_text()}"
+            speed = f"even {slowest} needs {a.avoid_distance_m(v, self.clearance_m):.0f} m; flying at it"
+        else:
+            speed = f"flying at {self.target_m_s:.1f} m/s"
+        wall = f"a wall met square on needs {self.wall_needs_m:.0f} m at {self.flown_m_s:g} m/s"
+        if self.wall_clearance_m < self.clearance_m:
+            wall += f": passed by {max(0.0, self.wall_clearance_m):.0f} m"
+        return f"{head}: {speed}; {wall}"
 
 
 def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedPlan:
