@@ -374,15 +374,11 @@ async def fly_honest(scenario: Scenario, layout: dict[str, Any], *, speedup: flo
     """``fly``, again at half the speedup (down to SLOWEST_SPEEDUP) while its event loop fell behind the
     simulated clock: a lagging daemon reacts later than the aircraft's would, and its collisions are the
     machine's, not the daemon's. The last flight stands; its wall time counts every one flown."""
-    from pathguard.service.sim_flight import SLOWEST_SPEEDUP, slower_speedups
+    from pathguard.service.sim_flight import SLOWEST_SPEEDUP, until_honest
 
-    wall = 0.0
-    for rung in slower_speedups(speedup, SLOWEST_SPEEDUP if slowest is None else slowest):
-        result = await fly(scenario, layout, speedup=rung, config=config, out=out)
-        wall += result.wall_s
-        if _fast_forward_ok(result) is not False:
-            break
-    return replace(result, wall_s=round(wall, 1))
+    flown = await until_honest(lambda rung: fly(scenario, layout, speedup=rung, config=config, out=out),
+                               lambda r: r.summary, speedup, SLOWEST_SPEEDUP if slowest is None else slowest)
+    return replace(flown[-1], wall_s=round(sum(r.wall_s for r in flown), 1))
 
 
 def _fast_forward_ok(r: FlightResult) -> bool | None:

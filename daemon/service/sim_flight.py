@@ -20,10 +20,10 @@ import json
 import math
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -66,6 +66,22 @@ def slower_speedups(start: float, slowest: float = SLOWEST_SPEEDUP) -> list[floa
     while out[-1] / 2 >= slowest:
         out.append(out[-1] / 2)
     return out
+
+
+T = TypeVar("T")
+
+
+async def until_honest(fly_at: Callable[[float], Awaitable[T]], summary_of: Callable[[T], dict[str, Any]],
+                       speedup: float, slowest: float = SLOWEST_SPEEDUP) -> list[T]:
+    """Fly at ``speedup``, and again at each half of it down to ``slowest`` while the flight's summary says its
+    event loop fell behind the simulated clock (``loop_lag_ms.fast_forward_ok`` False): a lagging daemon
+    reacts later than the aircraft's would. Every flight flown, in order; the last one stands."""
+    flown: list[T] = []
+    for rung in slower_speedups(speedup, slowest):
+        flown.append(await fly_at(rung))
+        if (summary_of(flown[-1]).get("loop_lag_ms") or {}).get("fast_forward_ok") is not False:
+            break
+    return flown
 
 
 def box_corners(box: Any) -> np.ndarray:

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from pathguard.configuration import Config
-from pathguard.service.sim_flight import SLOWEST_SPEEDUP, SimFlight, slower_speedups
+from pathguard.service.sim_flight import SLOWEST_SPEEDUP, SimFlight, until_honest
 from pathguard.sim.scenario import Scenario
 
 
@@ -73,13 +73,13 @@ async def fly_honestly(scenario: str | Path | Scenario, out_dir: str | Path, *, 
     (``write_report``; each try in ``out_dir/x<speedup>``) and the harness of the flight that stands; ``keep(h)``
     runs before it closes (to read the simulator's own state). ``timeout_s``: wall seconds at ``speedup``,
     scaled for the slower tries."""
-    for rung in slower_speedups(speedup, slowest):
+    async def fly_at(rung: float) -> tuple[dict[str, Any], SimHarness]:
         async with SimHarness(scenario, speedup=rung, out_dir=Path(out_dir) / f"x{rung:g}", config=config) as h:
             if not await h.finished(timeout=timeout_s * speedup / rung):
                 raise TimeoutError(f"{scenario}: not finished in {timeout_s * speedup / rung:.0f} s at {rung:g}x")
             summary = h.write_report()
             if keep is not None:
                 keep(h)
-        if summary["loop_lag_ms"]["fast_forward_ok"]:
-            break
-    return summary, h
+        return summary, h
+
+    return (await until_honest(fly_at, lambda flight: flight[0], speedup, slowest))[-1]
