@@ -1,5 +1,5 @@
 """What the beams see, into the obstacle map: the obstacles a blocked sweep localizes, the returns
-the horizontal beams hold (mapped whether blocked or not), and the obstacle on the track ahead that
+the horizontal beams and the up beam hold (mapped whether blocked or not), and the obstacle on the track ahead that
 the head beam has not blocked on (a crosswind's crab, a side beam's sighting), and the side the
 side beams leave open.
 
