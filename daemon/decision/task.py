@@ -730,7 +730,6 @@ class DecisionTask:
         t_reading = time.monotonic() - self._reading_age_s(sweep)
         new = not ids <= self._answered
         self._answered = self._answered | ids
-        pos = self._position(s)
         if row.decision in ("climb", "sharp_climb"):
             if new:
                 self._persist()
@@ -743,48 +742,8 @@ class DecisionTask:
         if obstacle is None:
             return
         remaining = self.remaining
-        remaining_xy = self.legs.aims()[remaining]
-        circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
-        side = keep_side or (None if row.nn_side else row.decision)
         previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
-        joined = previous is not None and ids <= previous.obstacles | self._barrier(previous.obstacles).keys()
-        if previous is not None and side in (None, previous.side) and joined:
-            # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
-            # (a building's next stretch of face, met as the turn swings along it): keep its side
-            side = previous.side
-        # Table 1's side (a side beam blocked) and a barrier's side stand; any other is flown both ways
-        forced = not row.nn_side or (joined and side == previous.side)
-        # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the track
-        # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
-        # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
-        course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
-        side = side or fan_side(sweep) or away_side(pos, course, (obstacle.x_m, obstacle.y_m), obstacle.radius_m) \
-            or open_side(sweep)
-        # the side the detour takes (Table 1's, or toward the TP NN rejoins at, or Home), then its end
-        goal_xy = remaining_xy[nearest_reachable(pos, remaining_xy, circle)] if remaining else np.zeros(2)
-        circle = self._barrier_end(obstacle, pos, side or side_of(pos, s.heading_deg, goal_xy))
-        axis = layout_axis(pos, s.heading_deg, (obstacle.x_m, obstacle.y_m), course)
-        face_m = float((np.array([obstacle.x_m, obstacle.y_m]) - pos) @ axis) - obstacle.radius_m \
-            - self.cfg.avoidance.safety_radius_m
-        rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
-                          face_m=face_m, course=course)
-        flown: dict[str, float] = {}
-        # What is known decides first: the side whose flight stays further outside every mapped keep-out
-        # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped (the
-        # fan, the side beams, the track) decides a near tie. A side that stays a safety radius out needs no
-        # other flown (the reflex waits on this: ~1.2 ms a side).
-        cap = self.cfg.avoidance.safety_radius_m
-        if not forced:
-            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course)
-            if mine < cap:
-                other = "left" if rr.side == "right" else "right"
-                alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
-                                   other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
-                flown[other] = self._detour_margin(alt, remaining_xy, s, course)
-                if min(flown[other], cap) > mine + SIDE_BETTER_M:
-                    rr = alt
-        if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
-            rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
+        rr, flown = self._plan_detour(row, ids, sweep, s, obstacle, remaining, keep_side)
         if keep_side is None or previous is None:
             # The detour trigger plans the turn in force again (what the side beams mapped since): the same
             # reroute, counted once whether or not its first route was up before the map grew.
@@ -871,6 +830,59 @@ class DecisionTask:
                 if job is not None and not job.done():
                     job.cancel()
 
+    def _plan_detour(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, obstacle: Any,
+                     remaining: list[int], keep_side: str | None) -> tuple[Reroute, dict[str, float]]:
+        """The NN reroute round ``obstacle`` from where the aircraft is, and the flown margin of each side
+        flown: Table 1's side when a side beam names it, else the side whose flight stays further outside
+        every mapped keep-out, the hints (the turn in force, the fan, the track, the side beams, the TP to
+        rejoin) deciding a near tie."""
+        pos = self._position(s)
+        previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
+        remaining_xy = self.legs.aims()[remaining]
+        circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
+        side = keep_side or (None if row.nn_side else row.decision)
+        joined = previous is not None and ids <= previous.obstacles | self._barrier(previous.obstacles).keys()
+        if previous is not None and side in (None, previous.side) and joined:
+            # tightening the same turn round the same obstacle, or round more of the barrier it belongs to
+            # (a building's next stretch of face, met as the turn swings along it): its side is flown first
+            side = previous.side
+        # Table 1's side (a side beam blocked) stands; any other is flown both ways, the turn's own first (a
+        # tower and a wall's end mapped too near to pass between may still leave a gap the other side flies
+        # through: what is flown decides, not what was joined)
+        forced = not row.nn_side
+        # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the track
+        # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
+        # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
+        course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
+        side = side or fan_side(sweep) or away_side(pos, course, (obstacle.x_m, obstacle.y_m), obstacle.radius_m) \
+            or open_side(sweep)
+        # the side the detour takes (Table 1's, or toward the TP NN rejoins at, or Home), then its end
+        goal_xy = remaining_xy[nearest_reachable(pos, remaining_xy, circle)] if remaining else np.zeros(2)
+        circle = self._barrier_end(obstacle, pos, side or side_of(pos, s.heading_deg, goal_xy))
+        axis = layout_axis(pos, s.heading_deg, (obstacle.x_m, obstacle.y_m), course)
+        face_m = float((np.array([obstacle.x_m, obstacle.y_m]) - pos) @ axis) - obstacle.radius_m \
+            - self.cfg.avoidance.safety_radius_m
+        rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
+                          face_m=face_m, course=course)
+        flown: dict[str, float] = {}
+        # What is known decides first: the side whose flight stays further outside every mapped keep-out
+        # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped (the
+        # fan, the side beams, the track) decides a near tie. A side that stays a safety radius out needs no
+        # other flown (the reflex waits on this: ~1.2 ms a side).
+        cap = self.cfg.avoidance.safety_radius_m
+        if not forced:
+            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course)
+            if mine < cap:
+                other = "left" if rr.side == "right" else "right"
+                alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
+                                   other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
+                flown[other] = self._detour_margin(alt, remaining_xy, s, course)
+                if min(flown[other], cap) > mine + SIDE_BETTER_M:
+                    rr = alt
+        if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
+            rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
+        return rr, flown
+
     def _detour_margin(self, rr: Reroute, remaining_xy: np.ndarray, s: VehicleState, course: Any) -> float:
         """The detour flown from where the aircraft is, at its speed over the ground, through its temporary
         TPs toward the TP it rejoins at, over SIDE_FLOWN_TURNS turns and the sensor's range: how far outside
@@ -944,13 +956,16 @@ class DecisionTask:
 
     def _flight_check(self, s: VehicleState, lead: list[tuple[float, float]]) -> dict[str, Any]:
         """A worker job's ``check`` and ``bodies``: its route flown from where the aircraft is, after ``lead``
-        (the detour already flying), past every mapped obstacle by the safety radius. None without a
-        model of the aircraft's flight or anything mapped."""
+        (the detour already flying), to its end (a hairpin beside an obstacle may be its last turn), past every
+        mapped obstacle by the safety radius and never with the nose on one inside the head's block distance
+        (the reflex would break off the route there). None without a model of the aircraft's flight or anything
+        mapped."""
         if self.flying is None or not self.obstacles.obstacles or not math.isfinite(s.e_m):
             return {}
         check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
-                           lead_xy=tuple(tuple(map(float, p)) for p in lead))
+                           lead_xy=tuple(tuple(map(float, p)) for p in lead), horizon_m=math.inf,
+                           sight_m=self.reader.threshold_m("head"))
         return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}
 
     @staticmethod

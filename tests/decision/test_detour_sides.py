@@ -9,28 +9,42 @@ import numpy as np
 
 from pathguard.configuration import Config
 from pathguard.decision.reroute import plan_reroute
-from pathguard.decision.task import DecisionTask, Manoeuvre
+from pathguard.decision.task import SIDE_BETTER_M, DecisionTask, Manoeuvre
 from pathguard.link.state import VehicleState
 from pathguard.planning.flown import FlyingModel
 from pathguard.report.events import EventLog
+from pathguard.sensing.sweep import SectorState
 
 NOW = 10.0
 
 
-def task_with(obstacles: list[tuple[float, float, float]]) -> DecisionTask:
-    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(),
-                        tps_xy=np.zeros((0, 2)), labels=[], reading_clock=lambda: NOW, speedup=10.0)
+def task_with(obstacles: list[tuple[float, float, float]],
+              tps: list[tuple[float, float]] | None = None) -> DecisionTask:
+    tps_xy = np.array(tps or [], dtype=float).reshape(-1, 2)
+    task = DecisionTask(Config(), vehicle=None, reader=None, worker=None, events=EventLog(), tps_xy=tps_xy,
+                        labels=[f"TP{i + 1}" for i in range(len(tps_xy))], reading_clock=lambda: NOW, speedup=10.0)
     task.flying = FlyingModel(10.0, 45.0, 15.0, 0.75)
     task.obstacles.restore([{"id": i + 1, "x_m": x, "y_m": y, "radius_m": r, "base_m": 0.0, "top_m": 100.0}
                             for i, (x, y, r) in enumerate(obstacles)], NOW)
     return task
 
 
-def flying_north(task: DecisionTask, n_m: float) -> VehicleState:
-    """The aircraft at (0, ``n_m``) after a second flown north at 10 m/s (the track the course is taken from)."""
+def flying(task: DecisionTask, e_m: float, n_m: float, heading_deg: float) -> VehicleState:
+    """The aircraft at (``e_m``, ``n_m``) after a second flown on ``heading_deg`` at 10 m/s (the track the course
+    is taken from)."""
+    u = np.array([math.sin(math.radians(heading_deg)), math.cos(math.radians(heading_deg))])
     for dt in (-1.0, -0.5, 0.0):
-        task.sightings.course(VehicleState(e_m=0.0, n_m=n_m + 10.0 * dt), NOW + dt)
-    return VehicleState(e_m=0.0, n_m=n_m, alt_rel_m=50.0, heading_deg=0.0, groundspeed_m_s=10.0)
+        task.sightings.course(VehicleState(e_m=e_m + 10.0 * dt * u[0], n_m=n_m + 10.0 * dt * u[1]), NOW + dt)
+    return VehicleState(e_m=e_m, n_m=n_m, alt_rel_m=50.0, heading_deg=heading_deg, groundspeed_m_s=10.0)
+
+
+def flying_north(task: DecisionTask, n_m: float) -> VehicleState:
+    return flying(task, 0.0, n_m, 0.0)
+
+
+def clear_sweep(**blocked: bool) -> dict[str, SectorState]:
+    """The five beams meeting nothing (no fan, no side in range), the named ones blocked."""
+    return {n: SectorState(n, None, 0.0, True, blocked.get(n, False)) for n in ("head", "up", "down", "left", "right")}
 
 
 def test_each_side_of_a_detour_is_flown_against_everything_mapped():
@@ -64,3 +78,28 @@ def test_a_turn_keeps_its_side_round_its_barrier_and_while_what_it_turns_round_i
     assert not task._same_turn(turn, by_id[beyond], flying_north(task, 60.0))
     # ... but not what joins it with no gap the aircraft could fly through (a wall's next link)
     assert task._same_turn(turn, by_id[link], flying_north(task, 60.0))
+
+
+def test_a_turn_that_meets_a_wall_end_mapped_as_part_of_its_barrier_still_flies_the_other_side():
+    """tower_before_wall_end as a failing flight met it: the turn left round a tower (mapped 14.6 m) swings
+    onto a tall wall's end (the up beam's return) 51 m beyond it, mapped 27 m from the tower's edge: too near
+    to pass between, so one barrier, whose side the turn kept (left, along the face: that flight collided at
+    -1.17 m). Flown both ways,
+    the right round the tower stays out; the left runs into the wall end's keep-out."""
+    tower, wall_end = (0.0, 0.0, 14.6), (19.7, 50.8, 10.0)
+    task = task_with([tower, wall_end], tps=[(45.0, -30.0), (167.7, -188.0), (267.7, 116.9)])
+    s = flying(task, 0.0, 30.0, 75.0)  # just north of the tower, heading on for the wall's end
+    task.manoeuvre = Manoeuvre("turn", 1, {1}, NOW, side="left", next_tp=2)
+    by_id = {o.id: o for o in task.obstacles.obstacles}
+    assert 2 in task._barrier({1})  # mapped as one barrier with the tower
+    head = task.table.decide({n: b.blocked for n, b in clear_sweep(head=True).items()})
+    assert head.nn_side
+    rr, flown = task._plan_detour(head, {1, 2}, clear_sweep(head=True), s, by_id[2], task.remaining, "left")
+    assert "right" == rr.side and flown["right"] > flown["left"] + SIDE_BETTER_M and flown["left"] < -5.0, flown
+    assert 0 == rr.next_tp  # round the tower's far side to TP1, not on to the TP the left turn was for
+    # Table 1's side (the right beam blocked too: turn left) stands, and nothing is flown for it
+    named = task.table.decide({n: b.blocked for n, b in clear_sweep(head=True, right=True).items()})
+    assert not named.nn_side and "left" == named.decision
+    rr, flown = task._plan_detour(named, {1, 2}, clear_sweep(head=True, right=True), s, by_id[2], task.remaining,
+                                  "left")
+    assert "left" == rr.side and not flown
