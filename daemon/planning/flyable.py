@@ -4,7 +4,9 @@ A route round the known obstacles clears them as a polyline; the aircraft does n
 polyline. A TP beside an obstacle followed by a hairpin, or a detour point the turn overshoots,
 swings the track into the keep-out. The check flies the route through ArduPlane's guidance
 (``planning.flown``: L1, bank limit, acceptance radius) from the aircraft's pose and measures the
-track against every obstacle's mapped radius plus the clearance. Where the track enters one, a
+track against every obstacle's mapped radius plus the clearance and, given the head's block distance
+(``RouteCheck.sight_m``), against the nose meeting a mapped body nearer than that (the head beam would
+block there and the reflex break the route off). Where the track enters one, a
 guide point is inserted before the waypoint being flown to, chosen among points round the
 obstacle and round the waypoint the turn began at by flying each: the first that keeps the track
 out to the next TP, the shortest flight among those. Waypoints are never moved or dropped, only
@@ -45,6 +47,10 @@ class RouteCheck:
     horizon_m: float = 1000.0  # how much of the route is flown
     max_guides: int = 4
     budget_s: float = 0.3
+    # The head beam's block distance: a track whose nose points at a mapped body nearer than this is stopped
+    # by the reflex however clear its turn passes (a hairpin after a TP beside it swings the nose across it).
+    # 0: not checked.
+    sight_m: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +102,8 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
 
 
     gap = np.hypot(track[:, None, 0] - bodies[None, :, 0], track[:, None, 1] - bodies[None, :, 1]) - keep_out[None, :]
+    if check.sight_m > 0.0:
+        gap = np.minimum(gap, _sight_gap(track, bodies, check.sight_m))
     for j in np.flatnonzero(gap[0] < 0.0):  # the aircraft is in that keep-out now: leaving it is no conflict
         out = np.flatnonzero(gap[:, j] >= 0.0)
         gap[: out[0] if len(out) else len(gap), j] = np.inf
@@ -113,6 +121,21 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     return _Flight(float(flown), int(np.argmin(gap[i])), min(target, len(points) - 1), margin, track[-1],
                    pred.length_m, pred.taken_m,
                    pred.taken_pose)
+
+
+def _sight_gap(track: np.ndarray, bodies: np.ndarray, sight_m: float) -> np.ndarray:
+    """(track, bodies): how far short of ``sight_m`` the nose, along the track, meets each body (negative), or
+    inf where it does not within that."""
+    step = np.diff(track, axis=0)
+    step = np.vstack([step, step[-1:]]) if len(step) else np.zeros((len(track), 2))
+    norm = np.hypot(step[:, 0], step[:, 1])
+    u = step / np.maximum(norm, 1e-9)[:, None]
+    c = bodies[None, :, :2] - track[:, None, :]  # (k, m, 2)
+    along = (c * u[:, None, :]).sum(axis=2)
+    half = bodies[None, :, 2] ** 2 - ((c ** 2).sum(axis=2) - along ** 2)
+    entry = along - np.sqrt(np.maximum(half, 0.0))
+    seen = (half > 0.0) & (along > 0.0) & (entry < sight_m) & (norm[:, None] > 1e-9)
+    return np.where(seen, np.maximum(entry, 0.0) - sight_m, np.inf)
 
 
 def flown_margin_m(points_xy: np.ndarray, check: RouteCheck, bodies: list[tuple[float, float, float]],

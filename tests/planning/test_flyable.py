@@ -4,6 +4,7 @@ gets guide points that turn the aircraft away, a route that already flies clear 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -106,3 +107,54 @@ def test_at_22_m_s_what_the_check_passes_flies_clear():
     got = make_flyable(xy, index, [MAST], _check(SITL_PLANE))
     assert not got.conflict
     assert _clearance(got.waypoints_xy, SITL_PLANE) > SAFETY_M - 5.0
+
+
+# figure6's last turn as the worker planned it in a flight: TP2 -> TP1 (its aim, beside the tower) -> the arc
+# round the tower's north side -> Home. TP1 is 24 m from the tower's mapped edge, its acceptance radius 15 m.
+TOWER = (121.48, 86.24, 10.85)
+LAST_LEGS = np.array([[259.8, 400.0], [155.2, 111.02], [150.61, 115.38], [142.08, 121.93], [132.14, 126.05],
+                      [121.48, 127.45], [110.81, 126.05], [100.87, 121.93], [92.34, 115.38], [0.0, 0.0]])
+LAST_INDEX = np.array([0, 1, -1, -1, -1, -1, -1, -1, -1, 2])
+HEAD_BLOCK_M = 37.2  # the head's block distance at 10 m/s with the 40 m LIDAR
+
+
+def _nose_on_tower_m(points: np.ndarray) -> float:
+    """The nearest the nose (along the track, flown at a fine step from the first point) meets the tower's
+    mapped body ahead, inf if it never does within 2 block distances."""
+    heading = math.atan2(*(points[1] - points[0])[::-1])
+    track = predict_flown(points, ACCEPT_M, X8, start_heading_rad=heading, dt_s=0.05, track_every_s=0.05).track_xy
+    u = np.diff(track, axis=0)
+    u /= np.maximum(np.hypot(*u.T), 1e-9)[:, None]
+    c = np.array(TOWER[:2]) - track[:-1]
+    along = (c * u).sum(axis=1)
+    half = TOWER[2] ** 2 - ((c ** 2).sum(axis=1) - along ** 2)
+    entry = np.where((half > 0) & (along > 0), along - np.sqrt(np.maximum(half, 0.0)), np.inf)
+    return float(entry.min())
+
+
+def test_a_turn_that_swings_the_nose_onto_an_obstacle_inside_the_block_distance_gets_guide_points():
+    """The turn after TP1 keeps the tower's keep-out (the polyline and the flight both clear it), but swings the
+    nose across the tower 30 m off: the head beam blocks there and the reflex breaks the route off. Checked with
+    the head's block distance, the route gets a guide point that brings the aircraft to TP1 so the turn after it
+    points away from the tower."""
+    start = math.atan2(*(LAST_LEGS[1] - LAST_LEGS[0])[::-1])
+    blind = RouteCheck(X8, ACCEPT_M, SAFETY_M, start_heading_rad=start, horizon_m=math.inf, budget_s=2.0)
+    assert _nose_on_tower_m(LAST_LEGS) < HEAD_BLOCK_M
+    got = make_flyable(LAST_LEGS, LAST_INDEX, [TOWER], blind)
+    assert got.guides == 0 and not got.conflict and got.clearance_m >= 0.0  # the keep-out alone passes it
+    seeing = replace(blind, sight_m=HEAD_BLOCK_M)
+    got = make_flyable(LAST_LEGS, LAST_INDEX, [TOWER], seeing)
+    assert got.guides >= 1 and not got.conflict
+    assert got.point_index[got.point_index >= 0].tolist() == [0, 1, 2]
+    assert _nose_on_tower_m(got.waypoints_xy) > HEAD_BLOCK_M
+
+
+def test_the_whole_route_is_flown_when_its_horizon_is_unbounded():
+    """The same last turn after 1.5 km of legs: the default horizon (1 km) never reaches it; an unbounded
+    one does."""
+    far = np.vstack([[259.8, 1900.0], LAST_LEGS])
+    index = np.concatenate([[0], LAST_INDEX + (LAST_INDEX >= 0)])
+    start = math.atan2(*(far[1] - far[0])[::-1])
+    near = RouteCheck(X8, ACCEPT_M, SAFETY_M, start_heading_rad=start, sight_m=HEAD_BLOCK_M, budget_s=2.0)
+    assert make_flyable(far, index, [TOWER], near).guides == 0
+    assert make_flyable(far, index, [TOWER], replace(near, horizon_m=math.inf)).guides >= 1
