@@ -83,6 +83,11 @@ ROUTE_LEAD_S = 1.0
 # A side left open (Table 1's nn_side) is flown both ways; the other is taken when its flight stays this much
 # further outside the keep-outs: the heuristics' side stands on a near tie.
 SIDE_BETTER_M = 2.0
+# A turn in force (round its barrier, or while what it turns round is ahead) is reversed only for a side whose
+# flight keeps all but this of the safety radius: flown from a bank the other way, two flights that both run
+# into keep-outs are not told apart well enough to undo a turn half made (bench avoid seed 3: -4.1 against
+# -10.9 m, reversed into the wall it was turning along)
+SIDE_REVERSE_M = 2.0
 SIDE_FLOWN_TURNS = 4.0  # how far the detour is flown to compare its sides: the turn, and the leg after it
 SHORT_ROUTE_S = 1.0  # a route in force that leaves remaining TPs out this long is replaced
 
@@ -850,6 +855,7 @@ class DecisionTask:
         # tower and a wall's end mapped too near to pass between may still leave a gap the other side flies
         # through: what is flown decides, not what was joined)
         forced = not row.nn_side
+        kept = previous is not None and side == previous.side  # the turn in force goes on unless reversed
         # Table 1 leaving the side open: head's fan says where the obstacle comes toward the aircraft, the track
         # whether it passes beside the obstacle's body (then away from it), the side beams which way is open,
         # and NN's TP the rest (the paper's rule; the detour goes round what the fan mapped).
@@ -877,7 +883,7 @@ class DecisionTask:
                 alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
                                    other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
                 flown[other] = self._detour_margin(alt, remaining_xy, s, course)
-                if min(flown[other], cap) > mine + SIDE_BETTER_M:
+                if min(flown[other], cap) > mine + SIDE_BETTER_M and (not kept or flown[other] >= -SIDE_REVERSE_M):
                     rr = alt
         if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
@@ -892,8 +898,10 @@ class DecisionTask:
         ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
         model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
         heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
+        # in the bank it is in: a turn already rolled in has a second's head start on one the other way
+        roll = math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
-                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading)
+                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading, start_roll_rad=roll)
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
@@ -964,6 +972,7 @@ class DecisionTask:
             return {}
         check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
+                           start_roll_rad=math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0,
                            lead_xy=tuple(tuple(map(float, p)) for p in lead), horizon_m=math.inf,
                            sight_m=self.reader.threshold_m("head"))
         return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}

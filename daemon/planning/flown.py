@@ -68,13 +68,15 @@ class FlownPrediction:
 def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model: FlyingModel, *,
                   start_heading_rad: float | None = None, wind_en: tuple[float, float] = (0.0, 0.0),
                   dt_s: float = DT_S, start_xy: tuple[float, float] | None = None,
-                  track_every_s: float = 1.0, max_m: float = math.inf) -> FlownPrediction:
+                  track_every_s: float = 1.0, max_m: float = math.inf,
+                  start_roll_rad: float = 0.0) -> FlownPrediction:
     """Fly ``waypoints_xy`` from the first (heading ``start_heading_rad``, CCW from east; default: along
     the first leg) to the last; ``accept_m`` per waypoint or one for all. ``start_xy``: the aircraft
     starts there instead of on the first waypoint (which it has just taken: the first leg is tracked
     from it), as when a stretch of a longer flight is flown again from the pose it was taken at.
     ``track_every_s``: how often the track is sampled (at least every step); ``max_m``: the flight stops
-    after that many metres."""
+    after that many metres; ``start_roll_rad``: the bank it is in at the start (right wing down positive): a
+    turn already rolled in is flown on, one the other way rolls out first."""
     wp = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     if len(wp) < 2:
         return FlownPrediction(0.0, 0.0, wp.copy(), np.zeros(len(wp)))
@@ -87,7 +89,7 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     x0 = (float(wp[0, 0]), float(wp[0, 1])) if start_xy is None else (float(start_xy[0]), float(start_xy[1]))
     st = fm.AircraftState(e_m=x0[0], n_m=x0[1], u_m=ALTITUDE_M, heading_rad=heading,
                           airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
-                          vn_m_s=vt * math.cos(heading) + wind_en[1])
+                          vn_m_s=vt * math.cos(heading) + wind_en[1], roll_rad=start_roll_rad)
     limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
     straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
     max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100

@@ -42,6 +42,7 @@ class RouteCheck:
     clearance_m: float  # how far outside an obstacle's mapped radius the track must stay (the safety radius)
     start_xy: tuple[float, float] | None = None  # the aircraft; None: on the route's first point
     start_heading_rad: float | None = None  # CCW from east; None: along the first leg
+    start_roll_rad: float = 0.0  # the bank it is in at the start (right wing down positive)
     lead_xy: tuple[tuple[float, float], ...] = ()  # flown before the route (temporary TPs): checked, never changed
     wind_en: tuple[float, float] = (0.0, 0.0)
     horizon_m: float = 1000.0  # how much of the route is flown
@@ -95,7 +96,8 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     heading = check.start_heading_rad if pose is None else float(pose[2])
     pred = predict_flown(points, check.accept_m, check.model, start_heading_rad=heading, wind_en=check.wind_en,
                          dt_s=CHECK_DT_S, track_every_s=CHECK_DT_S,
-                         start_xy=None if pose is None else (float(pose[0]), float(pose[1])), max_m=max_m)
+                         start_xy=None if pose is None else (float(pose[0]), float(pose[1])), max_m=max_m,
+                         start_roll_rad=check.start_roll_rad if pose is None else 0.0)
     track = pred.track_xy
     if not len(bodies):
         return _Flight(math.inf, -1, -1, math.inf, track[-1], pred.length_m, pred.taken_m, pred.taken_pose)

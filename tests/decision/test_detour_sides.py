@@ -9,7 +9,7 @@ import numpy as np
 
 from pathguard.configuration import Config
 from pathguard.decision.reroute import plan_reroute
-from pathguard.decision.task import SIDE_BETTER_M, DecisionTask, Manoeuvre
+from pathguard.decision.task import SIDE_BETTER_M, SIDE_REVERSE_M, DecisionTask, Manoeuvre
 from pathguard.link.state import VehicleState
 from pathguard.planning.flown import FlyingModel
 from pathguard.report.events import EventLog
@@ -84,22 +84,30 @@ def test_a_turn_that_meets_a_wall_end_mapped_as_part_of_its_barrier_still_flies_
     """tower_before_wall_end as a failing flight met it: the turn left round a tower (mapped 14.6 m) swings
     onto a tall wall's end (the up beam's return) 51 m beyond it, mapped 27 m from the tower's edge: too near
     to pass between, so one barrier, whose side the turn kept (left, along the face: that flight collided at
-    -1.17 m). Flown both ways,
-    the right round the tower stays out; the left runs into the wall end's keep-out."""
+    -1.17 m). Flown both ways, the right round the tower stays out; the left runs into the wall end's
+    keep-out. Where the other side runs into a keep-out as well, the turn in force is not reversed (bench
+    avoid seed 3 was reversed so, -4.1 against -10.9 m, into the wall it was turning along)."""
     tower, wall_end = (0.0, 0.0, 14.6), (19.7, 50.8, 10.0)
-    task = task_with([tower, wall_end], tps=[(45.0, -30.0), (167.7, -188.0), (267.7, 116.9)])
-    s = flying(task, 0.0, 30.0, 75.0)  # just north of the tower, heading on for the wall's end
-    task.manoeuvre = Manoeuvre("turn", 1, {1}, NOW, side="left", next_tp=2)
-    by_id = {o.id: o for o in task.obstacles.obstacles}
-    assert 2 in task._barrier({1})  # mapped as one barrier with the tower
-    head = task.table.decide({n: b.blocked for n, b in clear_sweep(head=True).items()})
-    assert head.nn_side
-    rr, flown = task._plan_detour(head, {1, 2}, clear_sweep(head=True), s, by_id[2], task.remaining, "left")
-    assert "right" == rr.side and flown["right"] > flown["left"] + SIDE_BETTER_M and flown["left"] < -5.0, flown
-    assert 0 == rr.next_tp  # round the tower's far side to TP1, not on to the TP the left turn was for
+
+    def detour(e_m: float, n_m: float, heading_deg: float, **blocked: bool) -> tuple[str, int, dict[str, float]]:
+        task = task_with([tower, wall_end], tps=[(45.0, -30.0), (167.7, -188.0), (267.7, 116.9)])
+        s = flying(task, e_m, n_m, heading_deg)
+        task.manoeuvre = Manoeuvre("turn", 1, {1}, NOW, side="left", next_tp=2)
+        assert 2 in task._barrier({1})  # mapped as one barrier with the tower
+        sweep = clear_sweep(head=True, **blocked)
+        row = task.table.decide({n: b.blocked for n, b in sweep.items()})
+        wall = next(o for o in task.obstacles.obstacles if o.id == 2)
+        rr, flown = task._plan_detour(row, {1, 2}, sweep, s, wall, task.remaining, "left")
+        return rr.side, rr.next_tp, flown
+
+    # west of the tower, heading on for the wall's end
+    side, next_tp, flown = detour(-10.0, 22.0, 80.0)
+    assert "right" == side and flown["right"] > flown["left"] + SIDE_BETTER_M and flown["left"] < -5.0, flown
+    assert flown["right"] >= -SIDE_REVERSE_M
+    assert 0 == next_tp  # round the tower's far side to TP1, not on to the TP the left turn was for
+    # just north of the tower: the right runs into the tower's keep-out too, and the left turn goes on
+    side, next_tp, flown = detour(0.0, 30.0, 75.0)
+    assert "left" == side and -SIDE_REVERSE_M > flown["right"] > flown["left"] + SIDE_BETTER_M, flown
     # Table 1's side (the right beam blocked too: turn left) stands, and nothing is flown for it
-    named = task.table.decide({n: b.blocked for n, b in clear_sweep(head=True, right=True).items()})
-    assert not named.nn_side and "left" == named.decision
-    rr, flown = task._plan_detour(named, {1, 2}, clear_sweep(head=True, right=True), s, by_id[2], task.remaining,
-                                  "left")
-    assert "left" == rr.side and not flown
+    side, next_tp, flown = detour(-10.0, 22.0, 80.0, right=True)
+    assert "left" == side and not flown
