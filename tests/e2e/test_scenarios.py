@@ -37,6 +37,9 @@ async def test_figure6_diverts_to_tp11_and_flies_the_loop_reversed(tmp_path):
     assert (6, "00001", True) == (decision["case"], decision["bits"], decision["nn_side"])
     assert summary["replans"] >= 1
     assert h.of_kind("sga_active")
+    # One obstacle, one reroute: the replanned loop, flown to its end, brings the aircraft into TP1 (beside the
+    # tower) so that the turn after it points away, not across the tower inside the head's block distance.
+    assert 1 == summary["reroutes"], h.of_kind("decision")
     # The NN reroute flies first as a short mission (detour, TP11, Home): a few items, not the whole tour.
     nn = h.of_kind("nn_active")[0]
     head_upload = next(e for e in h.of_kind("upload") if e["source"] == "nn")
