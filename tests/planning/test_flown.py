@@ -126,3 +126,19 @@ def test_a_waypoint_behind_the_one_just_passed_is_still_flown_to():
                          FlyingModel(10.0, 45.0, 15.0, 0.75), start_xy=(80.0, 85.0), start_heading_rad=math.pi / 2)
     assert not pred.reached[1]  # passed, far to the side
     assert pred.taken_m[2] - pred.taken_m[1] > 30.0
+
+
+def test_a_flight_started_in_a_bank_rolls_on_into_that_turn_and_out_of_the_other():
+    """A right turn onto a point abeam, flown from a right bank, from wings level and from a left bank: the
+    turn already rolled in is round soonest, the one rolled the other way latest (what a detour's side flown
+    from the aircraft's pose gets from the bank it is in)."""
+    x8 = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    wp = np.array([[0.0, 0.0], [60.0, -10.0]])  # east of an aircraft heading north: a right turn
+
+    def north_after(roll_deg: float) -> float:
+        p = predict_flown(wp, ACCEPT_M, x8, start_heading_rad=math.pi / 2, dt_s=0.05, track_every_s=0.05,
+                          start_roll_rad=math.radians(roll_deg), max_m=40.0)
+        return float(p.track_xy[:, 1].max())  # how far on north the turn carries it before it comes round
+
+    banked, level, other = north_after(35.0), north_after(0.0), north_after(-35.0)
+    assert banked < level - 1.0 < other - 2.0, (banked, level, other)
