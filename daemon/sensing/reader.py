@@ -224,7 +224,7 @@ class SweepReader:
             self._bits_sweep = sweep
             for name, state in sweep.sectors.items():
                 if state.blocked:
-                    self._blocked_seen[name] = state.range_m
+                    self._note_blocked(name, state.range_m)
             if self._bits_changed is not None:
                 self._bits_changed.set()
                 self._bits_changed = None
@@ -233,13 +233,18 @@ class SweepReader:
             self.on_update(sweep)
 
     def blocked_recently(self) -> dict[str, float | None]:
-        """Sectors blocked now or at any moment since the last call, with the range they were blocked
-        at (the newest): a display redrawn a few times a second still shows a block of a few ms."""
-        seen, self._blocked_seen = self._blocked_seen, {}
+        """Sectors blocked now or at any moment since the last call, with the nearest range they were
+        blocked at: a display redrawn a few times a second still shows a block of a few ms."""
         for name, state in self.sweep.sectors.items():
             if state.blocked:
-                seen[name] = state.range_m
+                self._note_blocked(name, state.range_m)
+        seen, self._blocked_seen = self._blocked_seen, {}
         return seen
+
+    def _note_blocked(self, name: str, range_m: float | None) -> None:
+        # the nearest range it was blocked at: a block held on after its return has gone keeps its number
+        old = self._blocked_seen.get(name)
+        self._blocked_seen[name] = range_m if old is None else old if range_m is None else min(old, range_m)
 
     async def changed(self, after_seq: int | None = None, *, bits_only: bool = False) -> Sweep:
         """The first snapshot newer than ``after_seq`` (default: the current one).

@@ -68,6 +68,15 @@ def test_a_block_that_cleared_is_still_reported_once_by_blocked_recently() -> No
     assert {"left": 8.0} == reader.blocked_recently() == reader.blocked_recently()  # still blocked: still shown
 
 
+def test_a_block_held_after_its_return_has_gone_keeps_the_range_it_blocked_at() -> None:
+    """The head blocks at 12 m, then meets nothing while the block is held: the display shows 12 m, not '-'
+    (a figure6 flight at speedup 25 drew HEAD[-] for its one blocked line)."""
+    reader, clock = make()
+    feed(reader, clock, "head", [14.0, 13.0, 12.0, None])
+    blocked = reader.blocked_recently()
+    assert {"head"} <= blocked.keys() and 12.0 == blocked["head"], (reader.sweep["head"], blocked)
+
+
 def test_snapshot_is_immutable_and_replaced() -> None:
     """A Sweep held by the decision task does not change when new readings arrive."""
     reader, clock = make()
