@@ -124,6 +124,12 @@ def _reversed_is_file_order(order: list[int]) -> bool:
     return forward < len(tps) - 1 - forward
 
 
+def _roll_rad(s: VehicleState) -> float:
+    """The bank the aircraft is in (level when unknown): a flight checked from its pose starts in it, so a turn
+    already rolled in has its second's head start on one the other way."""
+    return math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0
+
+
 class DecisionTask:
     """Flies one mission (Home + TPs in local ENU) and avoids what the sweep reader sees."""
 
@@ -747,7 +753,7 @@ class DecisionTask:
         if obstacle is None:
             return
         remaining = self.remaining
-        previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
+        previous = self._turn_in_force()
         rr, flown = self._plan_detour(row, ids, sweep, s, obstacle, remaining, keep_side)
         if keep_side is None or previous is None:
             # The detour trigger plans the turn in force again (what the side beams mapped since): the same
@@ -835,6 +841,9 @@ class DecisionTask:
                 if job is not None and not job.done():
                     job.cancel()
 
+    def _turn_in_force(self) -> Manoeuvre | None:
+        return self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
+
     def _plan_detour(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, obstacle: Any,
                      remaining: list[int], keep_side: str | None) -> tuple[Reroute, dict[str, float]]:
         """The NN reroute round ``obstacle`` from where the aircraft is, and the flown margin of each side
@@ -842,7 +851,7 @@ class DecisionTask:
         every mapped keep-out, the hints (the turn in force, the fan, the track, the side beams, the TP to
         rejoin) deciding a near tie."""
         pos = self._position(s)
-        previous = self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
+        previous = self._turn_in_force()
         remaining_xy = self.legs.aims()[remaining]
         circle = (obstacle.x_m, obstacle.y_m, obstacle.radius_m + self.cfg.avoidance.safety_radius_m)
         side = keep_side or (None if row.nn_side else row.decision)
@@ -898,10 +907,9 @@ class DecisionTask:
         ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
         model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
         heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
-        # in the bank it is in: a turn already rolled in has a second's head start on one the other way
-        roll = math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
-                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading, start_roll_rad=roll)
+                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading,
+                           start_roll_rad=_roll_rad(s))
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
@@ -972,9 +980,8 @@ class DecisionTask:
             return {}
         check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
-                           start_roll_rad=math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0,
-                           lead_xy=tuple(tuple(map(float, p)) for p in lead), horizon_m=math.inf,
-                           sight_m=self.reader.threshold_m("head"))
+                           start_roll_rad=_roll_rad(s), lead_xy=tuple(tuple(map(float, p)) for p in lead),
+                           horizon_m=math.inf, sight_m=self.reader.threshold_m("head"))
         return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}
 
     @staticmethod
