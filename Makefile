@@ -2,6 +2,8 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+# Test processes: the flights mostly wait on their simulated clocks, so one per core halves the wall time.
+TEST_JOBS ?= auto
 STAMP := $(VENV)/.installed-stamp
 
 .PHONY: sim test lint bench clean
@@ -17,7 +19,7 @@ sim: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_JOBS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
