@@ -255,17 +255,39 @@ def _angle_to(ve: float, vn: float, ue: float, un: float, v: float) -> float:
     return -math.atan2(cross, dot)
 
 
-def loiter_carrot(pos: tuple[float, float], center: tuple[float, float], radius_m: float,
-                  clockwise: bool, l1_m: float) -> tuple[float, float]:
-    """Carrot for circling ``center``: the centre when far away, else a point ahead on the circle."""
-    de, dn = pos[0] - center[0], pos[1] - center[1]
-    d = math.hypot(de, dn)
-    if d > radius_m + l1_m:
-        return center
-    angle = math.atan2(de, dn)  # bearing of the aircraft from the centre
-    step_rad = min(l1_m / max(radius_m, 1.0), math.pi / 2)
-    ahead = angle + (step_rad if clockwise else -step_rad)
-    return (center[0] + radius_m * math.sin(ahead), center[1] + radius_m * math.cos(ahead))
+def l1_loiter_bank(state: AircraftState, center: tuple[float, float], radius_m: float, clockwise: bool,
+                   l1_m: float, period_s: float, damping: float = 0.75, last_nu: float = 0.0) -> tuple[float, float]:
+    """AP_L1_Control::update_loiter round ``center``: the bank, and Nu (for the next call's ``last_nu``).
+
+    Outside the circle it captures the centre with the L1 law 4ζ²·V²/L1·sin(Nu); on the circle it flies
+    the centripetal V²/R plus a PD correction of the radial error, switching where the two demands cross.
+    A circle tighter than L1 is so flown at the bank it needs (up to the limit), not at L1's gentler turn."""
+    vn, ve = state.vn_m_s, state.ve_m_s
+    gs = max(math.hypot(ve, vn), 1.0)
+    an, ae = state.n_m - center[1], state.e_m - center[0]
+    d = math.hypot(an, ae)
+    if d > 0.1:
+        un, ue = an / d, ae / d
+    elif math.hypot(ve, vn) >= 0.1:
+        un, ue = vn / math.hypot(ve, vn), ve / math.hypot(ve, vn)
+    else:
+        un, ue = math.cos(state.heading_rad), math.sin(state.heading_rad)
+    xtrack_vel_cap = un * ve - ue * vn  # across the radial (Vector2f % in north-east axes)
+    ltrack_vel_cap = -(vn * un + ve * ue)  # along the radial, inbound
+    nu = math.atan2(xtrack_vel_cap, ltrack_vel_cap)
+    if abs(nu) > INDECISION_RAD and abs(last_nu) > INDECISION_RAD and nu * last_nu < 0.0:
+        nu = last_nu
+    acc_cap = 4.0 * damping * damping * gs * gs / l1_m * math.sin(max(-math.pi / 2, min(math.pi / 2, nu)))
+    omega = 2.0 * math.pi / period_s
+    err = d - radius_m
+    pd = err * omega * omega + (-ltrack_vel_cap) * 2.0 * damping * omega
+    direction = 1.0 if clockwise else -1.0
+    vel_tangent = xtrack_vel_cap * direction
+    if ltrack_vel_cap < 0.0 and vel_tangent < 0.0:  # flying the wrong way round: no PD turning it further so
+        pd = max(pd, 0.0)
+    acc_circ = direction * (pd + vel_tangent * vel_tangent / max(0.5 * radius_m, radius_m + err))
+    accel = acc_cap if err > 0.0 and direction * acc_cap < direction * acc_circ else acc_circ
+    return math.atan(accel / G_M_S2), nu
 
 
 def leg_start(pos: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float]:

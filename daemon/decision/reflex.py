@@ -27,6 +27,7 @@ from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.reroute import side_of
 from pathguard.decision.table import Row
 from pathguard.link.surfaces import SurfaceCommand, throttle_after_change
+from pathguard.planning.flown import TurnFirst
 
 REFLEX_S = 1.5  # how long Table 1's surface deflections are held in rc_override actuation
 REFLEX_WIRE_WAIT_S = 0.005  # the most the NN planning waits for the reflex command to leave
@@ -45,11 +46,13 @@ class Reflex:
         return "RC_CHANNELS_OVERRIDE" if self.cfg.avoidance.actuation == "rc_override" else "COMMAND_INT"
 
     async def start(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float,
-                    then: Callable[[], None]) -> asyncio.Task:
+                    then: Callable[[], None], *, circle: TurnFirst | None = None) -> asyncio.Task:
         """Start the manoeuvre and yield until its command is on the wire; ``then`` runs after (the
-        events held back for it). The task finishes when the command is acknowledged (or held)."""
+        events held back for it). The task finishes when the command is acknowledged (or held).
+        ``circle``: a turn's GUIDED reposition circles it (tangent to the course: flown at the bank it needs)
+        instead of ``target_xy``."""
         t_call = time.monotonic()
-        reflex = asyncio.create_task(self._command(row, target_xy, alt_rel_m, t_reading), name="reflex")
+        reflex = asyncio.create_task(self._command(row, target_xy, alt_rel_m, t_reading, circle), name="reflex")
         name = self._message
         await asyncio.sleep(0)  # the reflex task sends its command in its first step
         while not reflex.done() and (self.vehicle.sent_monotonic(name) or 0.0) < t_call \
@@ -58,7 +61,8 @@ class Reflex:
         then()
         return reflex
 
-    async def _command(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float) -> None:
+    async def _command(self, row: Row, target_xy: np.ndarray, alt_rel_m: float, t_reading: float,
+                       circle: TurnFirst | None = None) -> None:
         t_call = time.monotonic()
         name = self._message
         try:
@@ -72,14 +76,24 @@ class Reflex:
                 hold.add_done_callback(self._holds.discard)
                 await asyncio.wait_for(started.wait(), REFLEX_S)
                 return
-            lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(target_xy, dtype=float))
-            radius, ccw = self._circle(target_xy)
-            self.mission.guided()
-            await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m), loiter_radius_m=radius, ccw=ccw)
+            if circle is None:
+                await self.goto(target_xy, alt_rel_m)
+            else:
+                await self._reposition(np.asarray(circle.center_xy), alt_rel_m, circle.radius_m, not circle.clockwise)
         finally:
             sent = self.vehicle.sent_monotonic(name)
             if sent is not None and sent >= t_call:
                 self.latencies.append(sent - t_reading)
+
+    async def goto(self, target_xy: np.ndarray, alt_rel_m: float) -> None:
+        """GUIDED to ``target_xy``, circling it at the tightest turn."""
+        radius, ccw = self._circle(target_xy)
+        await self._reposition(np.asarray(target_xy, dtype=float), alt_rel_m, radius, ccw)
+
+    async def _reposition(self, xy: np.ndarray, alt_rel_m: float, radius_m: float | None, ccw: bool) -> None:
+        lat, lon, _ = self.vehicle.frame.to_geodetic(np.asarray(xy, dtype=float))
+        self.mission.guided()
+        await self.vehicle.reposition(float(lat), float(lon), float(alt_rel_m), loiter_radius_m=radius_m, ccw=ccw)
 
     def _circle(self, target_xy: np.ndarray) -> tuple[float | None, bool]:
         """The loiter circle of a reposition: the tightest turn at the airspeed flown, counter-clockwise when

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from pathguard.aircraft import turn_radius_m
 from pathguard.configuration import Config
 from pathguard.decision.active_route import Leg, RoutePlan, clip_route, legs_from_route, route_blocked
 from pathguard.decision.failsafe import LidarFailsafe
@@ -62,7 +63,14 @@ from pathguard.link.missions import compare_missions
 from pathguard.link.state import PlaneMode, VehicleState, mode_name
 from pathguard.logs import get_logger
 from pathguard.planning import FlownSearch, plan_route, sga_params_from_config
-from pathguard.planning.flown import FlyingModel
+from pathguard.planning.flown import (
+    ALIGN_RAD,
+    MAX_TURN_RAD,
+    FlyingModel,
+    TurnFirst,
+    course_error_rad,
+    loiter_track,
+)
 from pathguard.planning.flyable import RouteCheck, flown_margin_m
 from pathguard.planning.worker import PlanJob, PlannerWorker, WorkerUnavailable
 from pathguard.report.events import EventLog
@@ -379,6 +387,8 @@ class DecisionTask:
         self.events.emit("resume_route", reason=reason, order=[self.labels[leg.tp] for leg in legs if leg.role == "tp"],
                          detour=any(leg.role == "temp" for leg in legs))
         if await self.mission.activate(plan):
+            if s.custom_mode == PlaneMode.GUIDED and legs:  # a GUIDED turn flown on: AUTO once it points on
+                await self._hold_turn(np.asarray(legs[0].xy[:2]), self._turn_radius(s))
             await self.mission.resume_auto(1)
             self.events.emit("plan_active", source="resume", epoch=plan.epoch, retried=False)
             await self._fly_checked(plan, remaining, legs)
@@ -769,10 +779,14 @@ class DecisionTask:
         reflex: asyncio.Task | None = None
         worker_job = None
         try:
-            reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell)
+            course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
+            heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
+            circle = self._turn_circle(s, rr.side, heading, sweep)
+            reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell,
+                                             circle=circle)
             detour = self.legs.detour(rr, remaining)
             await asyncio.sleep(0)  # the loop breathes between the two NN planning steps
-            worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour)) if remaining else None
+            worker_job = asyncio.create_task(self._replan(epoch, rr, remaining, detour, circle)) if remaining else None
             nn_legs = self.legs.nn_on(rr, remaining, detour) if remaining else detour
             nn_plan = RoutePlan(epoch, "nn", tuple(self.mission.framed(nn_legs, takeoff=False)))
             # Until it flies, the NN plan is pending: should this flow fail, the tick retries it.
@@ -797,6 +811,9 @@ class DecisionTask:
             if self._flow is not asyncio.current_task():  # a newer situation's flow flies, not this
                 self.events.emit("plan_discarded", source="nn", epoch=epoch, current=self.epoch)
                 return
+            await self._hold_turn(rr.temporary_xy[0], circle and circle.radius_m)
+            if not nn_active and circle is not None:  # no mission to fly yet: circle the temporary TP, not here
+                await self.reflex.goto(rr.temporary_xy[0], s.alt_rel_m)
             if nn_active:
                 await self.mission.resume_auto(1)
                 self.mission.pending = (nn_plan, None) if head is not nn_plan else None
@@ -886,19 +903,20 @@ class DecisionTask:
         # other flown (the reflex waits on this: ~1.2 ms a side).
         cap = self.cfg.avoidance.safety_radius_m
         if not forced:
-            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course)
+            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course, sweep)
             if mine < cap:
                 other = "left" if rr.side == "right" else "right"
                 alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
                                    other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
-                flown[other] = self._detour_margin(alt, remaining_xy, s, course)
+                flown[other] = self._detour_margin(alt, remaining_xy, s, course, sweep)
                 if min(flown[other], cap) > mine + SIDE_BETTER_M and (not kept or flown[other] >= -SIDE_REVERSE_M):
                     rr = alt
         if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
         return rr, flown
 
-    def _detour_margin(self, rr: Reroute, remaining_xy: np.ndarray, s: VehicleState, course: Any) -> float:
+    def _detour_margin(self, rr: Reroute, remaining_xy: np.ndarray, s: VehicleState, course: Any,
+                       sweep: Any = None) -> float:
         """The detour flown from where the aircraft is, at its speed over the ground, through its temporary
         TPs toward the TP it rejoins at, over SIDE_FLOWN_TURNS turns and the sensor's range: how far outside
         the keep-outs of everything mapped it stays (negative: inside). inf without a model of the flight."""
@@ -909,12 +927,77 @@ class DecisionTask:
         heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading,
-                           start_roll_rad=_roll_rad(s))
+                           start_roll_rad=_roll_rad(s), turn_first=self._turn_circle(s, rr.side, heading, sweep))
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
         reach = SIDE_FLOWN_TURNS * model.turn_radius_m() + self.cfg.lidar.max_range_m
         return flown_margin_m(points, check, bodies, reach)
+
+    def _turn_circle(self, s: VehicleState, side: str, course_ccw_rad: float, sweep: Any = None) -> TurnFirst | None:
+        """The reflex's GUIDED turn toward ``side``: the circle of the tightest bank the aircraft may fly at its
+        airspeed, tangent to its course. None (the reposition goes to the temporary TP, L1's gentler turn) with
+        surface overrides, nothing known of where the aircraft is, or where circling on it, as the aircraft
+        would until a stopped daemon came back, passes anything mapped or any side beam's return closer than
+        half the safety radius."""
+        radius = self._turn_radius(s)
+        if self.cfg.avoidance.actuation == "rc_override" or not math.isfinite(s.e_m) or radius is None:
+            return None
+        pos = (float(s.e_m), float(s.n_m))
+        circle = TurnFirst.beside(pos, course_ccw_rad, side, radius)
+        if self.flying is None:
+            return circle
+        bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
+        for name, sign in (("left", 1.0), ("right", -1.0)):
+            try:
+                r = sweep[name].range_m if sweep is not None else None
+            except KeyError:  # a sensor without that sector
+                r = None
+            if r is not None:
+                side_x, side_y = -sign * math.sin(course_ccw_rad), sign * math.cos(course_ccw_rad)
+                bodies.append((pos[0] + r * side_x, pos[1] + r * side_y, 0.0))
+        if not bodies:
+            return circle
+        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s,
+                                                      (s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0)
+                                                      / self.flying.tas_ratio))
+        track = loiter_track(circle, model, pos, course_ccw_rad, start_roll_rad=_roll_rad(s))
+        b = np.asarray(bodies, dtype=float)
+        gap = np.hypot(track[:, None, 0] - b[None, :, 0], track[:, None, 1] - b[None, :, 1]) - b[None, :, 2]
+        return circle if float(gap.min()) >= 0.5 * self.cfg.avoidance.safety_radius_m else None
+
+    def _turn_radius(self, s: VehicleState) -> float | None:
+        """The tightest circle the aircraft may bank for at its airspeed (None: nothing known of it)."""
+        aircraft = getattr(self.vehicle, "aircraft", None)  # read from the autopilot: its stall prevention too
+        if aircraft is None and self.flying is None:
+            return None
+        cruise = aircraft.airspeed_cruise_m_s if aircraft is not None else self.flying.airspeed_m_s
+        v = max(s.airspeed_m_s if math.isfinite(s.airspeed_m_s) else cruise, 1.0)
+        bank = aircraft.bank_deg(v) if aircraft is not None else self.flying.bank_limit_deg
+        return max(2.0, turn_radius_m(v, bank))
+
+    async def _hold_turn(self, aim_xy: np.ndarray, radius_m: float | None) -> None:
+        """GUIDED's hard turn goes on until the course points at the detour's first temporary TP, the rule the
+        side's flight was predicted by: AUTO's L1 would fly the same turn at a fraction of the bank (26 degrees
+        at 10 m/s for a point 90 degrees off; ~20 for one 45 degrees off), swinging 12-20 m nearer what it
+        turns from. At most the time a turn of MAX_TURN_RAD takes."""
+        if radius_m is None:
+            return
+        s = self.vehicle.state
+        v = max(s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 1.0, 1.0)
+        aim = (float(aim_xy[0]), float(aim_xy[1]))
+
+        def pointing(s: VehicleState) -> bool:
+            if not (math.isfinite(s.e_m) and math.isfinite(s.course_deg)):
+                return False
+            course = math.radians(s.course_deg)
+            return course_error_rad((s.e_m, s.n_m), math.sin(course), math.cos(course), aim) <= ALIGN_RAD
+
+        try:
+            await self.vehicle.wait_for(pointing, (MAX_TURN_RAD * radius_m / v + 2.0) / max(1.0, self.speedup),
+                                        "the course toward the detour")
+        except TimeoutError:
+            self.events.emit("turn_hold_timeout", aim=[round(c, 1) for c in aim])
 
     def _head_plan(self, plan: RoutePlan) -> RoutePlan:
         """``plan`` up to and including its first TP, then Home: the legs that must fly first."""
@@ -931,7 +1014,8 @@ class DecisionTask:
             self.mission.pending = None
             await self.mission.keep_place(plan, plan)
 
-    async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg]) -> list[Leg] | None:
+    async def _replan(self, epoch: int, rr: Any, remaining: list[int], detour: list[Leg],
+                      circle: TurnFirst | None = None) -> list[Leg] | None:
         """The SGA route over the remaining TPs, from the TP the NN reroute committed to (paper: the
         new route begins at TP 11), run in the worker process. A worker that died or hung has been
         restarted by then: the same situation is asked once more, so the NN detour is not left to
@@ -941,7 +1025,7 @@ class DecisionTask:
                       closed=False, obstacles=self.legs.circles(points), deadline_s=self.cfg.planner.deadline_s,
                       algorithm="sga", seed=self.cfg.planner.seed, params=sga_params_from_config(self.cfg.planner),
                       hang_s=self.worker_hang_s, slow_s=self.worker_slow_s,
-                      **self._flight_check(self.vehicle.state, [leg.xy for leg in detour]))
+                      **self._flight_check(self.vehicle.state, [leg.xy for leg in detour], circle))
         self.worker_hang_s = self.worker_slow_s = 0.0
         for attempt in (1, 2):
             self.events.emit("replan_requested", epoch=epoch, points=len(points), attempt=attempt)
@@ -970,7 +1054,8 @@ class DecisionTask:
         legs = self.legs.of_route(np.array(result.waypoints_xy), np.array(result.point_index), order)
         return detour + legs
 
-    def _flight_check(self, s: VehicleState, lead: list[tuple[float, float]]) -> dict[str, Any]:
+    def _flight_check(self, s: VehicleState, lead: list[tuple[float, float]],
+                      circle: TurnFirst | None = None) -> dict[str, Any]:
         """A worker job's ``check`` and ``bodies``: its route flown from where the aircraft is, after ``lead``
         (the detour already flying), to its end (a hairpin beside an obstacle may be its last turn), past every
         mapped obstacle by the safety radius and never with the nose on one inside the head's block distance
@@ -981,7 +1066,7 @@ class DecisionTask:
         check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
                            start_roll_rad=_roll_rad(s), lead_xy=tuple(tuple(map(float, p)) for p in lead),
-                           horizon_m=math.inf, sight_m=self.reader.threshold_m("head"))
+                           horizon_m=math.inf, sight_m=self.reader.threshold_m("head"), turn_first=circle)
         return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}
 
     @staticmethod

@@ -48,6 +48,38 @@ class FlyingModel:
                                    self.navl1_damping)
 
 
+# GUIDED's hard turn hands over to AUTO once the course points this near the first waypoint: the roll-out
+# swings the nose on by about as much, and L1 closes the rest on a line it already points along.
+ALIGN_RAD = math.radians(15.0)
+MAX_TURN_RAD = 1.5 * math.pi  # a waypoint the circle never points at (inside it) ends the turn here
+
+
+@dataclass(frozen=True)
+class TurnFirst:
+    """A GUIDED loiter flown before the waypoints (the reflex's hard turn): round ``center_xy`` at ``radius_m``
+    until the course points within ALIGN_RAD of the first waypoint after the start, then AUTO."""
+
+    center_xy: tuple[float, float]
+    radius_m: float
+    clockwise: bool
+
+    @classmethod
+    def beside(cls, pos_xy: tuple[float, float], course_ccw_rad: float, side: str, radius_m: float) -> TurnFirst:
+        """The circle tangent to the course at the aircraft, on ``side`` ("left" or "right"): on it from the
+        start, so AP_L1_Control flies it at the bank it needs, not at L1's capture of a distant point."""
+        sign = 1.0 if side == "left" else -1.0
+        cx = pos_xy[0] - sign * radius_m * math.sin(course_ccw_rad)
+        cy = pos_xy[1] + sign * radius_m * math.cos(course_ccw_rad)
+        return cls((cx, cy), radius_m, side == "right")
+
+
+def course_error_rad(pos_xy: tuple[float, float], ve: float, vn: float, aim_xy: tuple[float, float]) -> float:
+    """|angle| between the course over the ground and the bearing to ``aim_xy``."""
+    bearing = math.atan2(aim_xy[1] - pos_xy[1], aim_xy[0] - pos_xy[0])
+    course = math.atan2(vn, ve)
+    return abs((bearing - course + math.pi) % (2 * math.pi) - math.pi)
+
+
 @dataclass(frozen=True, eq=False)
 class FlownPrediction:
     length_m: float
@@ -69,14 +101,16 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
                   start_heading_rad: float | None = None, wind_en: tuple[float, float] = (0.0, 0.0),
                   dt_s: float = DT_S, start_xy: tuple[float, float] | None = None,
                   track_every_s: float = 1.0, max_m: float = math.inf,
-                  start_roll_rad: float = 0.0) -> FlownPrediction:
+                  start_roll_rad: float = 0.0, turn_first: TurnFirst | None = None) -> FlownPrediction:
     """Fly ``waypoints_xy`` from the first (heading ``start_heading_rad``, CCW from east; default: along
     the first leg) to the last; ``accept_m`` per waypoint or one for all. ``start_xy``: the aircraft
     starts there instead of on the first waypoint (which it has just taken: the first leg is tracked
     from it), as when a stretch of a longer flight is flown again from the pose it was taken at.
     ``track_every_s``: how often the track is sampled (at least every step); ``max_m``: the flight stops
     after that many metres; ``start_roll_rad``: the bank it is in at the start (right wing down positive): a
-    turn already rolled in is flown on, one the other way rolls out first."""
+    turn already rolled in is flown on, one the other way rolls out first; ``turn_first``: a GUIDED circle
+    flown from the start until the course points at the first waypoint after it, the leg to it then
+    tracked from where the turn ended (AUTO taken there)."""
     wp = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     if len(wp) < 2:
         return FlownPrediction(0.0, 0.0, wp.copy(), np.zeros(len(wp)))
@@ -106,6 +140,12 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     track = [(st.e_m, st.n_m)]
     steps = 0
     every = max(1, round(track_every_s / dt_s))
+    if turn_first is not None:
+        aim = (float(wp[1, 0]), float(wp[1, 1]))
+        turn_m, turn_steps = _fly_turn(st, turn_first, model, limits, wind_en, dt_s, aim, MAX_TURN_RAD,
+                                       max_steps, max_m, every, track)
+        length, steps = length + turn_m, steps + turn_steps
+        prev = (st.e_m, st.n_m)  # AUTO tracks the first leg from where it was entered
     while target < len(wp) and steps < max_steps and length < max_m:
         goal = (float(wp[target, 0]), float(wp[target, 1]))
         pos = (st.e_m, st.n_m)
@@ -134,6 +174,45 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
                 prev = fm.leg_start(here, prev, (float(wp[target, 0]), float(wp[target, 1])))
     track.append((st.e_m, st.n_m))
     return FlownPrediction(length, steps * dt_s, np.array(track), taken, reached, poses)
+
+
+def _fly_turn(st: fm.AircraftState, circle: TurnFirst, model: FlyingModel, limits: fm.Limits,
+              wind_en: tuple[float, float], dt_s: float, aim: tuple[float, float] | None, max_rad: float,
+              max_steps: int, max_m: float, every: int, track: list[tuple[float, float]]) -> tuple[float, int]:
+    """Fly ``st`` round ``circle`` (AP_L1_Control's loiter) until its course points within ALIGN_RAD of ``aim``
+    (None: never) or it has turned ``max_rad``; every ``every`` steps a point is added to ``track``. Returns
+    the metres flown and the steps."""
+    length, steps, turned, nu = 0.0, 0, 0.0, 0.0
+    while steps < max_steps and length < max_m and turned < max_rad \
+            and (aim is None or course_error_rad((st.e_m, st.n_m), st.ve_m_s, st.vn_m_s, aim) > ALIGN_RAD):
+        pos, was = (st.e_m, st.n_m), st.heading_rad
+        l1 = fm.l1_distance_m(st.groundspeed_m_s, model.navl1_period_s, model.navl1_damping)
+        bank, nu = fm.l1_loiter_bank(st, circle.center_xy, circle.radius_m, circle.clockwise, l1,
+                                     model.navl1_period_s, model.navl1_damping, nu)
+        fm.step(st, fm.Demand(bank_rad=bank, climb_m_s=0.0, airspeed_m_s=model.airspeed_m_s), limits, wind_en, dt_s,
+                model.tas_ratio)
+        length += math.hypot(st.e_m - pos[0], st.n_m - pos[1])
+        turned += abs((st.heading_rad - was + math.pi) % (2 * math.pi) - math.pi)
+        steps += 1
+        if steps % every == 0:
+            track.append((st.e_m, st.n_m))
+    return length, steps
+
+
+def loiter_track(circle: TurnFirst, model: FlyingModel, start_xy: tuple[float, float], start_heading_rad: float, *,
+                 turns: float = 1.0, start_roll_rad: float = 0.0, wind_en: tuple[float, float] = (0.0, 0.0),
+                 dt_s: float = 0.2) -> np.ndarray:
+    """(k, 2) the track of ``turns`` revolutions round ``circle`` from the pose given: where the aircraft goes
+    if nothing ends the GUIDED turn (the daemon that would has stopped)."""
+    v, vt = model.airspeed_m_s, model.airspeed_m_s * model.tas_ratio
+    heading = (math.pi / 2 - start_heading_rad) % (2 * math.pi)
+    st = fm.AircraftState(e_m=float(start_xy[0]), n_m=float(start_xy[1]), u_m=ALTITUDE_M, heading_rad=heading,
+                          airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
+                          vn_m_s=vt * math.cos(heading) + wind_en[1], roll_rad=start_roll_rad)
+    limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
+    track = [(st.e_m, st.n_m)]
+    _fly_turn(st, circle, model, limits, wind_en, dt_s, None, 2 * math.pi * turns, 100_000, math.inf, 1, track)
+    return np.array(track)
 
 
 def predicted_m(prediction: FlownPrediction, first: int, last: int) -> float:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning.flown import FlyingModel, TurnFirst, predict_flown
 from pathguard.planning.problem import cumulative_m
 
 CHECK_DT_S = 0.25  # flight step of the check: turns of 15-50 m are resolved to 2.5-5.5 m
@@ -43,6 +43,7 @@ class RouteCheck:
     start_xy: tuple[float, float] | None = None  # the aircraft; None: on the route's first point
     start_heading_rad: float | None = None  # CCW from east; None: along the first leg
     start_roll_rad: float = 0.0  # the bank it is in at the start (right wing down positive)
+    turn_first: TurnFirst | None = None  # the reflex's GUIDED turn, flown from the start before the route
     lead_xy: tuple[tuple[float, float], ...] = ()  # flown before the route (temporary TPs): checked, never changed
     wind_en: tuple[float, float] = (0.0, 0.0)
     horizon_m: float = 1000.0  # how much of the route is flown
@@ -97,7 +98,8 @@ def _fly(points: np.ndarray, check: RouteCheck, bodies: np.ndarray, keep_out: np
     pred = predict_flown(points, check.accept_m, check.model, start_heading_rad=heading, wind_en=check.wind_en,
                          dt_s=CHECK_DT_S, track_every_s=CHECK_DT_S,
                          start_xy=None if pose is None else (float(pose[0]), float(pose[1])), max_m=max_m,
-                         start_roll_rad=check.start_roll_rad if pose is None else 0.0)
+                         start_roll_rad=check.start_roll_rad if pose is None else 0.0,
+                         turn_first=check.turn_first if pose is None else None)
     track = pred.track_xy
     if not len(bodies):
         return _Flight(math.inf, -1, -1, math.inf, track[-1], pred.length_m, pred.taken_m, pred.taken_pose)

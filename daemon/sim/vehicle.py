@@ -396,8 +396,8 @@ class Vehicle:
             bank, target.last_nu = flight.l1_waypoint_bank(st, target.prev_en if target.crosstrack else pos,
                                                            target.target_en, l1, p["NAVL1_DAMPING"], target.last_nu)
         elif target.kind == "loiter":
-            carrot = flight.loiter_carrot(pos, target.target_en, target.radius_m, target.clockwise, l1)
-            bank = flight.bank_to_carrot(st, carrot, l1, p["NAVL1_DAMPING"])
+            bank, target.last_nu = flight.l1_loiter_bank(st, target.target_en, target.radius_m, target.clockwise, l1,
+                                                         p["NAVL1_PERIOD"], p["NAVL1_DAMPING"], target.last_nu)
             self._track_loiter_angle(target, dt)
         else:
             bank = 0.0

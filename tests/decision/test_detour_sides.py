@@ -4,8 +4,10 @@ turn that meets something new keeping its side only while what it turns round is
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from pathguard.configuration import Config
 from pathguard.decision.reroute import plan_reroute
@@ -111,3 +113,25 @@ def test_a_turn_that_meets_a_wall_end_mapped_as_part_of_its_barrier_still_flies_
     # Table 1's side (the right beam blocked too: turn left) stands, and nothing is flown for it
     side, next_tp, flown = detour(-10.0, 22.0, 80.0, right=True)
     assert "left" == side and not flown
+
+
+def test_the_reflexs_hard_turn_circles_beside_the_course_only_where_circling_on_stays_clear():
+    """The GUIDED turn's circle is tangent to the course on the detour's side (so ArduPlane flies it at the bank
+    it needs). Should the daemon stop mid-turn, the aircraft circles on it: a side beam's return 12 m to the left
+    (a wall beside, as right_turn's) is within half the safety radius of the right-hand circle flown round, so
+    the reflex goes to the temporary TP instead; surface overrides never circle."""
+    from pathguard.aircraft import turn_radius_m
+
+    task = task_with([(0.0, 60.0, 8.0)])
+    s = flying_north(task, 0.0)
+    north = math.pi / 2
+    right = task._turn_circle(s, "right", north, clear_sweep(head=True))
+    left = task._turn_circle(s, "left", north, clear_sweep(head=True))
+    r = turn_radius_m(10.0, 45.0)
+    assert right is not None and right.clockwise and right.center_xy == pytest.approx((r, 0.0))
+    assert left is not None and not left.clockwise and left.center_xy == pytest.approx((-r, 0.0))
+    walled = clear_sweep(head=True, left=True)
+    walled["left"] = SectorState("left", 12.0, 0.0, True, True)
+    assert task._turn_circle(s, "right", north, walled) is None
+    task.cfg = replace(task.cfg, avoidance=replace(task.cfg.avoidance, actuation="rc_override"))
+    assert task._turn_circle(s, "right", north, clear_sweep(head=True)) is None

@@ -142,3 +142,35 @@ def test_a_flight_started_in_a_bank_rolls_on_into_that_turn_and_out_of_the_other
 
     banked, level, other = north_after(35.0), north_after(0.0), north_after(-35.0)
     assert banked < level - 1.0 < other - 2.0, (banked, level, other)
+
+
+def test_the_reflexs_hard_turn_flown_first_passes_what_is_ahead_wider_than_l1_alone():
+    """An obstacle met 40 m ahead at 10 m/s, the detour's first temporary TP 45 degrees off: AUTO's L1 turns
+    for it at ~20 degrees of bank, the GUIDED circle tangent to the course at the bank limit. The circle's
+    flight passes the obstacle more than 3 m wider (5.7 against 9.6 m outside its keep-out), hands over once
+    the course points at the TP, and is on its circle while it turns."""
+    from pathguard.planning.flown import ALIGN_RAD, TurnFirst, course_error_rad
+    from pathguard.planning.flyable import RouteCheck, flown_margin_m
+
+    model = FlyingModel(10.0, 45.0, 17.0, 0.75)
+    north = math.pi / 2
+    temp = (-110.0 * math.sin(math.radians(45.0)), 110.0 * math.cos(math.radians(45.0)))
+    points = np.array([[0.0, 0.0], temp, [-150.0, 300.0]])
+    obstacle = [(0.0, 45.0, 5.0)]
+    circle = TurnFirst.beside((0.0, 0.0), north, "left", turn_radius_m(10.0, 45.0))
+    assert circle.center_xy == pytest.approx((-turn_radius_m(10.0, 45.0), 0.0)) and not circle.clockwise
+
+    def margin(turn: TurnFirst | None) -> float:
+        check = RouteCheck(model, ACCEPT_M, 10.0, start_xy=(0.0, 0.0), start_heading_rad=north, turn_first=turn)
+        return flown_margin_m(points, check, obstacle, 400.0)
+
+    assert margin(circle) > margin(None) + 3.0
+    p = predict_flown(points, ACCEPT_M, model, start_heading_rad=north, start_xy=(0.0, 0.0), turn_first=circle,
+                      dt_s=0.05, track_every_s=0.05)
+    on_circle = np.hypot(*(p.track_xy[5:25] - np.array(circle.center_xy)).T)  # 0.25-1.25 s in
+    assert np.all(on_circle < 2.5 * circle.radius_m)
+    # where the turn handed over: the first step whose course points at the TP within ALIGN_RAD
+    d = np.diff(p.track_xy, axis=0)
+    errors = [course_error_rad(tuple(a), *v, temp) for a, v in zip(p.track_xy[1:], d, strict=True)]
+    first = next(i for i, e in enumerate(errors) if e <= ALIGN_RAD)
+    assert float(np.abs(np.diff(errors[first:first + 40])).max()) < math.radians(5.0)  # then flown straight at it

@@ -241,9 +241,18 @@ def test_stall_prevention_caps_the_bank_near_the_minimum_airspeed():
 
 def test_a_reposition_circles_the_point_at_the_radius_it_asks_for():
     """DO_REPOSITION's param3 over 1 m is the circle GUIDED flies round the point
-    (ModeGuided::set_radius_and_direction); 0 leaves WP_LOITER_RAD (Plane::update_loiter). L1's loiter
-    flies a little outside the circle (within 8 m, as the MAVSDK test of the default one)."""
-    def flown_radius(radius: float) -> float:
+    (ModeGuided::set_radius_and_direction); 0 leaves WP_LOITER_RAD (Plane::update_loiter). AP_L1_Control's
+    loiter asks V^2/r plus a PD term of the radial error; a plane that turns at TURN_EFFICIENCY of the
+    coordinated rate settles where the PD makes up the rest: r = (R + sqrt(R^2 + 4 (1 - k) V^2 / (k w^2))) / 2,
+    w = 2 pi / NAVL1_PERIOD (a 25 m circle at 10 m/s: ~33 m)."""
+    from pathguard.flight_model import turn_efficiency
+
+    def settled(radius: float, v: Vehicle) -> float:
+        k, w = turn_efficiency(v.state.airspeed_m_s), 2 * math.pi / v.params["NAVL1_PERIOD"]
+        speed = v.state.groundspeed_m_s
+        return (radius + math.sqrt(radius**2 + 4 * (1 - k) * speed**2 / (k * w * w))) / 2
+
+    def flown_radius(radius: float) -> tuple[float, float]:
         v = _flying_auto([(400.0, 0.0)])
         v.set_mode(Mode.AUTO)
         lat, lon, _ = (float(c) for c in v.frame.to_geodetic(np.array([200.0, 300.0, 0.0])))
@@ -253,8 +262,8 @@ def test_a_reposition_circles_the_point_at_the_radius_it_asks_for():
             v.step(0.05, now_wall=0.0)
             if k >= 4000:
                 pts.append((v.state.e_m - 200.0, v.state.n_m - 300.0))
-        return float(np.median(np.hypot(*np.array(pts).T)))
+        return float(np.median(np.hypot(*np.array(pts).T))), settled(radius or v.params["WP_LOITER_RAD"], v)
 
-    default = Params()["WP_LOITER_RAD"]
-    tight, wide = flown_radius(25.0), flown_radius(0.0)
-    assert 25.0 <= tight < 25.0 + 8.0 and default <= wide < default + 8.0
+    (tight, tight_law), (wide, wide_law) = flown_radius(25.0), flown_radius(0.0)
+    assert 25.0 < tight < Params()["WP_LOITER_RAD"] < wide
+    assert tight == pytest.approx(tight_law, abs=1.0) and wide == pytest.approx(wide_law, abs=1.0)
