@@ -138,6 +138,11 @@ def _roll_rad(s: VehicleState) -> float:
     return math.radians(s.roll_deg) if math.isfinite(s.roll_deg) else 0.0
 
 
+def _course_ccw_rad(s: VehicleState, course: np.ndarray | None) -> float:
+    """The track's direction, CCW from east: the course over the ground, else the heading."""
+    return math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
+
+
 class DecisionTask:
     """Flies one mission (Home + TPs in local ENU) and avoids what the sweep reader sees."""
 
@@ -764,7 +769,7 @@ class DecisionTask:
             return
         remaining = self.remaining
         previous = self._turn_in_force()
-        rr, flown = self._plan_detour(row, ids, sweep, s, obstacle, remaining, keep_side)
+        rr, flown, circle = self._plan_detour(row, ids, sweep, s, obstacle, remaining, keep_side)
         if keep_side is None or previous is None:
             # The detour trigger plans the turn in force again (what the side beams mapped since): the same
             # reroute, counted once whether or not its first route was up before the map grew.
@@ -779,9 +784,6 @@ class DecisionTask:
         reflex: asyncio.Task | None = None
         worker_job = None
         try:
-            course = self.sightings.course(s, self.reading_clock()) if math.isfinite(s.e_m) else None
-            heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
-            circle = self._turn_circle(s, rr.side, heading, sweep)
             reflex = await self.reflex.start(row, rr.temporary_xy[0], s.alt_rel_m, t_reading, self._tell,
                                              circle=circle)
             detour = self.legs.detour(rr, remaining)
@@ -862,11 +864,12 @@ class DecisionTask:
         return self.manoeuvre if self.manoeuvre is not None and self.manoeuvre.kind == "turn" else None
 
     def _plan_detour(self, row: Row, ids: set[int], sweep: Any, s: VehicleState, obstacle: Any,
-                     remaining: list[int], keep_side: str | None) -> tuple[Reroute, dict[str, float]]:
-        """The NN reroute round ``obstacle`` from where the aircraft is, and the flown margin of each side
-        flown: Table 1's side when a side beam names it, else the side whose flight stays further outside
-        every mapped keep-out, the hints (the turn in force, the fan, the track, the side beams, the TP to
-        rejoin) deciding a near tie."""
+                     remaining: list[int], keep_side: str | None
+                     ) -> tuple[Reroute, dict[str, float], TurnFirst | None]:
+        """The NN reroute round ``obstacle`` from where the aircraft is, the flown margin of each side
+        flown, and the reflex's circle for the side taken: Table 1's side when a side beam names it, else the
+        side whose flight stays further outside every mapped keep-out, the hints (the turn in force, the fan,
+        the track, the side beams, the TP to rejoin) deciding a near tie."""
         pos = self._position(s)
         previous = self._turn_in_force()
         remaining_xy = self.legs.aims()[remaining]
@@ -897,37 +900,44 @@ class DecisionTask:
         rr = plan_reroute(pos, s.heading_deg, circle, remaining_xy, side, self.cfg.avoidance.temp_tp_offset_m,
                           face_m=face_m, course=course)
         flown: dict[str, float] = {}
+        heading = _course_ccw_rad(s, course)
+        circles: dict[str, TurnFirst | None] = {}
+
+        def circle_of(side: str) -> TurnFirst | None:  # each side's circle flown once (~0.6 ms; the reflex waits)
+            if side not in circles:
+                circles[side] = self._turn_circle(s, side, heading, sweep)
+            return circles[side]
+
         # What is known decides first: the side whose flight stays further outside every mapped keep-out
         # (further than a safety radius more says nothing); what the beams hint of what is not yet mapped (the
         # fan, the side beams, the track) decides a near tie. A side that stays a safety radius out needs no
         # other flown (the reflex waits on this: ~1.2 ms a side).
         cap = self.cfg.avoidance.safety_radius_m
         if not forced:
-            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course, sweep)
+            mine = flown[rr.side] = self._detour_margin(rr, remaining_xy, s, course, circle_of(rr.side))
             if mine < cap:
                 other = "left" if rr.side == "right" else "right"
                 alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
                                    other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
-                flown[other] = self._detour_margin(alt, remaining_xy, s, course, sweep)
+                flown[other] = self._detour_margin(alt, remaining_xy, s, course, circle_of(other))
                 if min(flown[other], cap) > mine + SIDE_BETTER_M and (not kept or flown[other] >= -SIDE_REVERSE_M):
                     rr = alt
         if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
-        return rr, flown
+        return rr, flown, circle_of(rr.side)
 
     def _detour_margin(self, rr: Reroute, remaining_xy: np.ndarray, s: VehicleState, course: Any,
-                       sweep: Any = None) -> float:
-        """The detour flown from where the aircraft is, at its speed over the ground, through its temporary
-        TPs toward the TP it rejoins at, over SIDE_FLOWN_TURNS turns and the sensor's range: how far outside
-        the keep-outs of everything mapped it stays (negative: inside). inf without a model of the flight."""
+                       circle: TurnFirst | None = None) -> float:
+        """The detour flown from where the aircraft is, at its speed over the ground, after the reflex's turn on
+        ``circle`` (if any), through its temporary TPs toward the TP it rejoins at, over SIDE_FLOWN_TURNS turns
+        and the sensor's range: how far outside the keep-outs of everything mapped it stays (negative: inside).
+        inf without a model of the flight."""
         if self.flying is None or not math.isfinite(s.e_m):
             return math.inf
-        ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
-        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
-        heading = math.atan2(course[1], course[0]) if course is not None else math.radians(90.0 - s.heading_deg)
+        model = self._flying_at(s)
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
-                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=heading,
-                           start_roll_rad=_roll_rad(s), turn_first=self._turn_circle(s, rr.side, heading, sweep))
+                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=_course_ccw_rad(s, course),
+                           start_roll_rad=_roll_rad(s), turn_first=circle)
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
@@ -958,13 +968,16 @@ class DecisionTask:
                 bodies.append((pos[0] + r * side_x, pos[1] + r * side_y, 0.0))
         if not bodies:
             return circle
-        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s,
-                                                      (s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0)
-                                                      / self.flying.tas_ratio))
-        track = loiter_track(circle, model, pos, course_ccw_rad, start_roll_rad=_roll_rad(s))
+        track = loiter_track(circle, self._flying_at(s), pos, course_ccw_rad, start_roll_rad=_roll_rad(s))
         b = np.asarray(bodies, dtype=float)
         gap = np.hypot(track[:, None, 0] - b[None, :, 0], track[:, None, 1] - b[None, :, 1]) - b[None, :, 2]
         return circle if float(gap.min()) >= 0.5 * self.cfg.avoidance.safety_radius_m else None
+
+    def _flying_at(self, s: VehicleState) -> FlyingModel:
+        """The flight model at the aircraft's speed over the ground, where that is faster (a tailwind's wider turn)."""
+        assert self.flying is not None
+        ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
+        return replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
 
     def _turn_radius(self, s: VehicleState) -> float | None:
         """The tightest circle the aircraft may bank for at its airspeed (None: nothing known of it)."""

@@ -118,13 +118,8 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     first = wp[1] - wp[0]
     ccw = math.atan2(first[1], first[0]) if start_heading_rad is None else start_heading_rad
     v = model.airspeed_m_s
-    vt = v * model.tas_ratio
-    heading = (math.pi / 2 - ccw) % (2 * math.pi)  # the model's heading is clockwise from north
     x0 = (float(wp[0, 0]), float(wp[0, 1])) if start_xy is None else (float(start_xy[0]), float(start_xy[1]))
-    st = fm.AircraftState(e_m=x0[0], n_m=x0[1], u_m=ALTITUDE_M, heading_rad=heading,
-                          airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
-                          vn_m_s=vt * math.cos(heading) + wind_en[1], roll_rad=start_roll_rad)
-    limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
+    st, limits = _start(model, x0, ccw, wind_en, start_roll_rad)
     straight = float(np.hypot(*np.diff(wp, axis=0).T).sum())
     max_steps = int(10.0 * (straight + 10.0 * model.turn_radius_m() * len(wp)) / max(v, 1.0) / dt_s) + 100
     prev, target = (float(wp[0, 0]), float(wp[0, 1])), 1
@@ -176,6 +171,17 @@ def predict_flown(waypoints_xy: np.ndarray, accept_m: float | np.ndarray, model:
     return FlownPrediction(length, steps * dt_s, np.array(track), taken, reached, poses)
 
 
+def _start(model: FlyingModel, xy: tuple[float, float], ccw_rad: float, wind_en: tuple[float, float],
+           roll_rad: float) -> tuple[fm.AircraftState, fm.Limits]:
+    """The aircraft level at ``xy``, on ``ccw_rad`` (CCW from east) at the model's airspeed, and its limits."""
+    v, vt = model.airspeed_m_s, model.airspeed_m_s * model.tas_ratio
+    heading = (math.pi / 2 - ccw_rad) % (2 * math.pi)  # the model's heading is clockwise from north
+    st = fm.AircraftState(e_m=xy[0], n_m=xy[1], u_m=ALTITUDE_M, heading_rad=heading, airspeed_m_s=v, on_ground=False,
+                          ve_m_s=vt * math.sin(heading) + wind_en[0], vn_m_s=vt * math.cos(heading) + wind_en[1],
+                          roll_rad=roll_rad)
+    return st, fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
+
+
 def _fly_turn(st: fm.AircraftState, circle: TurnFirst, model: FlyingModel, limits: fm.Limits,
               wind_en: tuple[float, float], dt_s: float, aim: tuple[float, float] | None, max_rad: float,
               max_steps: int, max_m: float, every: int, track: list[tuple[float, float]]) -> tuple[float, int]:
@@ -204,12 +210,7 @@ def loiter_track(circle: TurnFirst, model: FlyingModel, start_xy: tuple[float, f
                  dt_s: float = 0.2) -> np.ndarray:
     """(k, 2) the track of ``turns`` revolutions round ``circle`` from the pose given: where the aircraft goes
     if nothing ends the GUIDED turn (the daemon that would has stopped)."""
-    v, vt = model.airspeed_m_s, model.airspeed_m_s * model.tas_ratio
-    heading = (math.pi / 2 - start_heading_rad) % (2 * math.pi)
-    st = fm.AircraftState(e_m=float(start_xy[0]), n_m=float(start_xy[1]), u_m=ALTITUDE_M, heading_rad=heading,
-                          airspeed_m_s=v, on_ground=False, ve_m_s=vt * math.sin(heading) + wind_en[0],
-                          vn_m_s=vt * math.cos(heading) + wind_en[1], roll_rad=start_roll_rad)
-    limits = fm.Limits(math.radians(model.bank_limit_deg), 5.0, 5.0, v, v)
+    st, limits = _start(model, (float(start_xy[0]), float(start_xy[1])), start_heading_rad, wind_en, start_roll_rad)
     track = [(st.e_m, st.n_m)]
     _fly_turn(st, circle, model, limits, wind_en, dt_s, None, 2 * math.pi * turns, 100_000, math.inf, 1, track)
     return np.array(track)

@@ -59,7 +59,7 @@ def test_each_side_of_a_detour_is_flown_against_everything_mapped():
 
     def detour(side: str, at: VehicleState = s) -> float:
         rr = plan_reroute((0.0, 0.0), 0.0, (0.0, 40.0, 23.0), goal, side, offset, course=north)
-        return task._detour_margin(rr, goal, at, north)
+        return task._detour_margin(rr, goal, at, north, task._turn_circle(at, side, math.pi / 2))
 
     left, right = detour("left"), detour("right")
     assert left < -5.0 and right > -1.0, (left, right)
@@ -99,7 +99,7 @@ def test_a_turn_that_meets_a_wall_end_mapped_as_part_of_its_barrier_still_flies_
         sweep = clear_sweep(head=True, **blocked)
         row = task.table.decide({n: b.blocked for n, b in sweep.items()})
         wall = next(o for o in task.obstacles.obstacles if o.id == 2)
-        rr, flown = task._plan_detour(row, {1, 2}, sweep, s, wall, task.remaining, "left")
+        rr, flown, _ = task._plan_detour(row, {1, 2}, sweep, s, wall, task.remaining, "left")
         return rr.side, rr.next_tp, flown
 
     # west of the tower, heading on for the wall's end
