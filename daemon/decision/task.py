@@ -974,10 +974,15 @@ class DecisionTask:
         return circle if float(gap.min()) >= 0.5 * self.cfg.avoidance.safety_radius_m else None
 
     def _flying_at(self, s: VehicleState) -> FlyingModel:
-        """The flight model at the aircraft's speed over the ground, where that is faster (a tailwind's wider turn)."""
+        """The flight model at the aircraft's speed over the ground, where that is faster (a tailwind's wider turn),
+        banking no more than it may at its airspeed now (stall prevention reads the airspeed, not the ground)."""
         assert self.flying is not None
         ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
-        return replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
+        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
+        aircraft = getattr(self.vehicle, "aircraft", None)
+        if aircraft is not None and math.isfinite(s.airspeed_m_s) and s.airspeed_m_s > 0:
+            model = replace(model, bank_limit_deg=aircraft.bank_deg(s.airspeed_m_s))
+        return model
 
     def _turn_radius(self, s: VehicleState) -> float | None:
         """The tightest circle the aircraft may bank for at its airspeed (None: nothing known of it)."""

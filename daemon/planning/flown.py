@@ -38,9 +38,13 @@ class FlyingModel:
     @classmethod
     def of(cls, aircraft: object, airspeed_m_s: float | None = None, alt_amsl_m: float = 0.0) -> FlyingModel:
         """From an ``Aircraft`` (read from the autopilot) or an ``[aircraft]`` config section, flying at
-        ``alt_amsl_m``."""
+        ``alt_amsl_m``. An ``Aircraft``'s bank is the one it may fly at that airspeed: near AIRSPEED_MIN
+        ArduPlane's stall prevention leaves far less than ROLL_LIMIT_DEG (35.7 of 65 degrees at 11.1 m/s with
+        SITL's AIRSPEED_MIN 10), and a turn predicted at the limit would come out 2-3 times too tight."""
         speed = airspeed_m_s or getattr(aircraft, "airspeed_cruise_m_s", None) or aircraft.airspeed_m_s  # type: ignore[attr-defined]
-        return cls(float(speed), aircraft.bank_limit_deg, aircraft.navl1_period_s,  # type: ignore[attr-defined]
+        bank_at = getattr(aircraft, "bank_deg", None)
+        bank = bank_at(float(speed)) if callable(bank_at) else aircraft.bank_limit_deg  # type: ignore[attr-defined]
+        return cls(float(speed), bank, aircraft.navl1_period_s,  # type: ignore[attr-defined]
                    aircraft.navl1_damping, fm.eas2tas(alt_amsl_m))  # type: ignore[attr-defined]
 
     def turn_radius_m(self) -> float:

@@ -92,3 +92,19 @@ async def test_a_reroute_flies_both_sides_and_takes_the_one_that_stays_out_of_th
         assert min(margins[e["side"]], safety) >= min(margins[other], safety) - SIDE_BETTER_M, e
     # 3.7-8.9 m over eight flights (the wall's far end, passed on the way back to Home): the 10 m target is not met
     assert summary["min_clearance_m"] >= 2.0, summary
+
+
+# survey_towers 13.97 m, tower_near_home 14.27 m, staggered_towers 14.11 m (one flight each at 25x)
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize(("name", "towers"), [("survey_towers", 2), ("tower_near_home", 1), ("staggered_towers", 1)])
+async def test_towers_on_a_surveys_long_legs_near_home_and_staggered_are_passed_by_the_margin(name, towers, tmp_path):
+    """Towers where the shipped scenarios have none: four near the middles of the 100-point survey's long legs,
+    one on the last leg 90 m short of Home (little room left before the mission ends there), three staggered on
+    one leg. Each met is passed by 10 m or more (the clearance the avoidance is sized for), every TP is taken
+    once and the flight ends at Home on a verified mission."""
+    summary, h = await fly_honestly(f"layouts/{name}", tmp_path, timeout_s=240.0)
+    assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"]), summary
+    assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
+    assert not h.of_kind("error"), h.of_kind("error")[:3]
+    assert len({e["id"] for e in h.of_kind("obstacle")}) >= towers, h.of_kind("obstacle")  # met, not missed
+    assert summary["min_clearance_m"] >= 10.0, summary

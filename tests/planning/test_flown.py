@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from pathguard.aircraft import turn_radius_m
+from pathguard.aircraft import Aircraft, turn_radius_m
 from pathguard.cli import main
 from pathguard.flight_model import SITL_WARMER_K, AircraftState, Wind, eas2tas
 from pathguard.geodesy import LocalFrame
@@ -20,6 +20,7 @@ from pathguard.sim.params import Params
 from pathguard.sim.vehicle import Mode, Vehicle
 
 SITL_PLANE = FlyingModel(22.0, 65.0, 15.0, 0.75)  # ArduPlane SITL's plane.parm
+SITL_AIRCRAFT = Aircraft(65.0, 22.0, 10.0, 30.0, 15.0)  # ... as read from it: ROLL_LIMIT_DEG, AIRSPEED_*, NAVL1_PERIOD
 ACCEPT_M = 15.0
 
 
@@ -44,21 +45,17 @@ def test_a_hairpin_costs_at_least_the_half_circle_the_turn_radius_allows(speed):
     assert model.turn_radius_m() >= bank_radius
 
 
-def test_the_prediction_is_what_the_simulated_autopilot_flies():
+# SITL's plane.parm at its cruise, and slowed to the 11.1 m/s a 40 m LIDAR protects: there stall prevention
+# (AIRSPEED_MIN 10) leaves it 35.7 of its 65 degrees of bank.
+@pytest.mark.parametrize("speed", [22.0, 11.1])
+def test_the_prediction_is_what_the_simulated_autopilot_flies(speed):
     """The built-in ArduPlane flies the same hairpin-rich mission in AUTO: the distance from the first to
-    the last waypoint taken agrees within 3 % (the prediction is the simulator's guidance, nothing else)."""
+    the last waypoint taken agrees within 3 % (the prediction is the simulator's guidance, nothing else),
+    the model banking as stall prevention allows at that airspeed (``FlyingModel.of``)."""
     frame = LocalFrame(*DEFAULT_HOME)
     rng = np.random.default_rng(3)
     wp = np.vstack([[0.0, 0.0], np.array([0.0, 300.0]) + rng.uniform(-250.0, 250.0, size=(12, 2))])
-    params = Params()
-    for name, value in (("AIRSPEED_CRUISE", 22.0), ("AIRSPEED_MAX", 30.0), ("ROLL_LIMIT_DEG", 65.0),
-                        ("NAVL1_PERIOD", 15.0)):
-        params.set(name, value)
-    first = wp[1] - wp[0]
-    heading_cw = math.atan2(first[0], first[1])
-    v = Vehicle(frame, params, Wind(), math.degrees(heading_cw))
-    v.state = AircraftState(u_m=50.0, heading_rad=heading_cw, airspeed_m_s=22.0, on_ground=False,
-                            ve_m_s=22.0 * math.sin(heading_cw), vn_m_s=22.0 * math.cos(heading_cw))
+    v = _sitl_plane(frame, speed, wp[1] - wp[0])
     items = [home_item(*DEFAULT_HOME)]
     for k, (e, n) in enumerate(wp, start=1):
         lat, lon, _ = frame.to_geodetic([e, n])
@@ -80,12 +77,55 @@ def test_the_prediction_is_what_the_simulated_autopilot_flies():
         if len(wp) in taken:
             break
     # in the simulator's air: SITL's, warmer than the ISA the planner assumes
-    air = dataclasses.replace(SITL_PLANE, tas_ratio=eas2tas(frame.alt_m + 50.0, SITL_WARMER_K))
+    plane = FlyingModel.of(SITL_AIRCRAFT, speed)
+    air = dataclasses.replace(plane, tas_ratio=eas2tas(frame.alt_m + 50.0, SITL_WARMER_K))
     predicted = predict_flown(wp, ACCEPT_M, air)
     flown_between = taken[len(wp)] - taken[2]  # items 2 .. n: from the first TP taken to the last
     expected = predicted_m(predicted, 1, len(wp) - 1)
-    assert expected > 1.15 * float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())  # hairpins: loops flown
+    polyline = float(np.hypot(*np.diff(wp[1:], axis=0).T).sum())
+    assert expected > (1.15 if speed > 15 else 1.05) * polyline  # hairpins: loops flown
     assert flown_between == pytest.approx(expected, rel=0.03)
+
+
+def _sitl_plane(frame: LocalFrame, speed: float, first_leg: np.ndarray) -> Vehicle:
+    """The built-in autopilot with SITL's plane.parm, level at 50 m along ``first_leg`` at ``speed``."""
+    params = Params()
+    for name, value in (("AIRSPEED_CRUISE", speed), ("AIRSPEED_MIN", SITL_AIRCRAFT.airspeed_min_m_s),
+                        ("AIRSPEED_MAX", 30.0), ("ROLL_LIMIT_DEG", 65.0), ("NAVL1_PERIOD", 15.0)):
+        params.set(name, value)
+    heading_cw = math.atan2(first_leg[0], first_leg[1])
+    v = Vehicle(frame, params, Wind(), math.degrees(heading_cw))
+    v.state = AircraftState(u_m=50.0, heading_rad=heading_cw, airspeed_m_s=speed, on_ground=False,
+                            ve_m_s=speed * math.sin(heading_cw), vn_m_s=speed * math.cos(heading_cw))
+    return v
+
+
+def test_the_reflexs_circle_near_airspeed_min_is_predicted_as_wide_as_stall_prevention_flies_it():
+    """SITL's plane at 10.5 m/s, 1.05 times its AIRSPEED_MIN: asked for its tightest circle (the reflex's hard
+    turn), the built-in autopilot banks no more than the 25 degrees stall prevention leaves it. The prediction
+    of that turn (each detour side's flight, the circle's own safety check) reaches as far ahead and aside as
+    the simulator's within 5 %; flown at the 65-degree ROLL_LIMIT_DEG it came 15 % short."""
+    from pathguard.planning.flown import TurnFirst, loiter_track
+
+    frame = LocalFrame(*DEFAULT_HOME)
+    speed = 10.5
+    v = _sitl_plane(frame, speed, np.array([0.0, 1.0]))
+    asked = turn_radius_m(speed, SITL_AIRCRAFT.bank_deg(speed))  # the circle the reflex asks for
+    lat, lon, _ = frame.to_geodetic([asked, 0.0])  # tangent to the course (north), on the right
+    v.armed = True
+    assert v.reposition(float(lat), float(lon), 50.0, ccw=False, change_mode=True, radius_m=asked)
+    track = []
+    for _ in range(int(30.0 / 0.02)):
+        v.step(0.02, now_wall=0.0)
+        track.append((v.state.e_m, v.state.n_m))
+    flown = np.array(track)
+    model = dataclasses.replace(FlyingModel.of(SITL_AIRCRAFT, speed),
+                                tas_ratio=eas2tas(frame.alt_m + 50.0, SITL_WARMER_K))
+    assert model.bank_limit_deg == pytest.approx(25.0)
+    predicted = loiter_track(TurnFirst((asked, 0.0), asked, True), model, start_xy=(0.0, 0.0),
+                             start_heading_rad=math.pi / 2, dt_s=0.02)
+    assert predicted[:, 1].max() == pytest.approx(flown[:, 1].max(), rel=0.05)  # ahead
+    assert predicted[:, 0].max() == pytest.approx(flown[:, 0].max(), rel=0.05)  # aside
 
 
 def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys):

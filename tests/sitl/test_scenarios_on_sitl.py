@@ -133,6 +133,20 @@ async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(na
         assert [e["tp"] for e in h.of_kind("tp_aim_moved")] == ["TP1"], h.of_kind("tp_aim_moved")
 
 
+# survey_towers 12.54 m (four towers met), tower_near_home 15.87 m (one flight each at 15x)
+@pytest.mark.parametrize(("name", "towers"), [("survey_towers", 2), ("tower_near_home", 1)])
+async def test_towers_on_a_surveys_long_legs_and_near_home_are_passed_by_arduplanes_own_plane(name, towers,
+                                                                                               sitl_binary, tmp_path):
+    """SITL's own plane.parm, slowed for the 40 m LIDAR: towers near the middles of the 100-point survey's long
+    legs and one on the last leg 90 m short of Home are each passed by 10 m or more, every TP taken once, the
+    flight ended at Home."""
+    summary, h, _texts = await fly_on_sitl(f"layouts/{name}", sitl_binary, tmp_path, vehicle=False)
+    assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"]), summary
+    assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
+    assert len({e["id"] for e in h.of_kind("obstacle")}) >= towers, h.of_kind("obstacle")
+    assert summary["min_clearance_m"] >= 10.0, summary
+
+
 async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path):
     """survey100 with SITL's own plane (22 m/s, L1 turns of ~35 m): the tour planned before takeoff is moved
     where ArduPlane's flight of the SGA's polyline tour would loop, and SITL flies it shorter than that
