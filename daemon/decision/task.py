@@ -96,6 +96,12 @@ SIDE_BETTER_M = 2.0
 # into keep-outs are not told apart well enough to undo a turn half made (bench avoid seed 3: -4.1 against
 # -10.9 m, reversed into the wall it was turning along)
 SIDE_REVERSE_M = 2.0
+# ... and only where its own flight comes nearer than this to the body of something mapped: the reversal's
+# flight is predicted on a map of a broad face still being found, whose unseen part lies across the nose the
+# reversal swings back over (bench avoid seed 100 flights 101 and 107, low buildings: turns predicted to pass
+# by 12.6 and 7.3 m reversed for sides predicted at 15.6 and 14.9 m, and both collided; tower_before_wall_end's
+# turn onto the wall's end, predicted at 1.6 m, is still reversed)
+TURN_KEPT_CLEARANCE_M = 5.0
 SIDE_FLOWN_TURNS = 4.0  # how far the detour is flown to compare its sides: the turn, and the leg after it
 SHORT_ROUTE_S = 1.0  # a route in force that leaves remaining TPs out this long is replaced
 
@@ -151,6 +157,7 @@ class DecisionTask:
                  speedup: float = 1.0, autostart: bool = True, flying: FlyingModel | None = None) -> None:
         self._cfg = cfg
         self.flying = flying  # how the aircraft flies its mission: the tour planned before takeoff is priced by it
+        self._wind_en: tuple[float, float] | None = None  # the last level snapshot's wind (``_wind``)
         self.vehicle = vehicle
         self.reader = reader
         self.worker = worker
@@ -920,7 +927,8 @@ class DecisionTask:
                 alt = plan_reroute(pos, s.heading_deg, self._barrier_end(obstacle, pos, other), remaining_xy,
                                    other, self.cfg.avoidance.temp_tp_offset_m, face_m=face_m, course=course)
                 flown[other] = self._detour_margin(alt, remaining_xy, s, course, circle_of(other))
-                if min(flown[other], cap) > mine + SIDE_BETTER_M and (not kept or flown[other] >= -SIDE_REVERSE_M):
+                reversible = flown[other] >= -SIDE_REVERSE_M and mine + cap < TURN_KEPT_CLEARANCE_M
+                if min(flown[other], cap) > mine + SIDE_BETTER_M and (not kept or reversible):
                     rr = alt
         if previous is not None and side == rr.side == previous.side and previous.next_tp in remaining:
             rr = replace(rr, next_tp=remaining.index(previous.next_tp))  # ... and the TP it committed to
@@ -936,8 +944,9 @@ class DecisionTask:
             return math.inf
         model = self._flying_at(s)
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
-                           start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=_course_ccw_rad(s, course),
-                           start_roll_rad=_roll_rad(s), turn_first=circle)
+                           start_xy=(float(s.e_m), float(s.n_m)),
+                           start_heading_rad=self._air_heading_ccw_rad(s, course), start_roll_rad=_roll_rad(s),
+                           turn_first=circle, wind_en=self._wind(s) or (0.0, 0.0))
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
@@ -968,21 +977,44 @@ class DecisionTask:
                 bodies.append((pos[0] + r * side_x, pos[1] + r * side_y, 0.0))
         if not bodies:
             return circle
-        track = loiter_track(circle, self._flying_at(s), pos, course_ccw_rad, start_roll_rad=_roll_rad(s))
+        air = self._air_heading_ccw_rad(s, None) if self._wind(s) is not None else course_ccw_rad
+        track = loiter_track(circle, self._flying_at(s), pos, air, start_roll_rad=_roll_rad(s),
+                             wind_en=self._wind(s) or (0.0, 0.0))
         b = np.asarray(bodies, dtype=float)
         gap = np.hypot(track[:, None, 0] - b[None, :, 0], track[:, None, 1] - b[None, :, 1]) - b[None, :, 2]
         return circle if float(gap.min()) >= 0.5 * self.cfg.avoidance.safety_radius_m else None
 
     def _flying_at(self, s: VehicleState) -> FlyingModel:
-        """The flight model at the aircraft's speed over the ground, where that is faster (a tailwind's wider turn),
-        banking no more than it may at its airspeed now (stall prevention reads the airspeed, not the ground)."""
+        """The flight model at the aircraft's airspeed now where the wind is known (``_wind``), else at its speed
+        over the ground where that is faster (a tailwind's wider turn, in still air); banking no more than it
+        may at its airspeed now (stall prevention reads the airspeed, not the ground)."""
         assert self.flying is not None
-        ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
-        model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
+        if self._wind(s) is not None:
+            now = s.airspeed_m_s if math.isfinite(s.airspeed_m_s) else 0.0
+            model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, now))
+        else:
+            ground = s.groundspeed_m_s if math.isfinite(s.groundspeed_m_s) else 0.0
+            model = replace(self.flying, airspeed_m_s=max(self.flying.airspeed_m_s, ground / self.flying.tas_ratio))
         aircraft = getattr(self.vehicle, "aircraft", None)
         if aircraft is not None and math.isfinite(s.airspeed_m_s) and s.airspeed_m_s > 0:
             model = replace(model, bank_limit_deg=aircraft.bank_deg(s.airspeed_m_s))
         return model
+
+    def _wind(self, s: VehicleState) -> tuple[float, float] | None:
+        """The wind the side flights and route checks fly in: this snapshot's where it is level, else the last
+        level one's (a turn's sideslip spoils the estimate); None until one is known."""
+        tas = self.flying.tas_ratio if self.flying is not None else 1.0
+        wind = s.wind_en(tas)
+        if wind is not None:
+            self._wind_en = wind
+        return self._wind_en
+
+    def _air_heading_ccw_rad(self, s: VehicleState, course: Any) -> float:
+        """Where a prediction flown in the wind starts pointing: the nose (the course through the air); in still
+        air, or with no heading, the course over the ground."""
+        if self._wind(s) is not None and math.isfinite(s.heading_deg):
+            return math.radians(90.0 - s.heading_deg)
+        return _course_ccw_rad(s, course)
 
     def _turn_radius(self, s: VehicleState) -> float | None:
         """The tightest circle the aircraft may bank for at its airspeed (None: nothing known of it)."""
@@ -1084,7 +1116,8 @@ class DecisionTask:
         check = RouteCheck(self.flying, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)), start_heading_rad=math.radians(90.0 - s.heading_deg),
                            start_roll_rad=_roll_rad(s), lead_xy=tuple(tuple(map(float, p)) for p in lead),
-                           horizon_m=math.inf, sight_m=self.reader.threshold_m("head"), turn_first=circle)
+                           horizon_m=math.inf, sight_m=self.reader.threshold_m("head"), turn_first=circle,
+                           wind_en=self._wind(s) or (0.0, 0.0))
         return {"check": check, "bodies": [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]}
 
     @staticmethod

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathguard.ardupilot import PlaneMode
 
 NAN = float("nan")
+WIND_LEVEL_DEG = 10.0  # banked further, the nose is no measure of the course through the air
+WIND_MIN_AIRSPEED_M_S = 3.0  # below it (on the ground, a pitot not yet reading) no wind is told
 
 
 
@@ -89,3 +91,16 @@ class VehicleState:
     @property
     def ready(self) -> bool:
         return self.position_valid and self.home is not None
+
+    def wind_en(self, tas_ratio: float = 1.0) -> tuple[float, float] | None:
+        """The wind (m/s toward east, north) this snapshot implies: the ground velocity less the air's, the true
+        airspeed (``tas_ratio`` times the equivalent one reported) along the nose. None without the readings or
+        banked past WIND_LEVEL_DEG, where a turn's sideslip puts the nose off the course through the air."""
+        readings = (self.groundspeed_m_s, self.course_deg, self.heading_deg, self.airspeed_m_s, self.roll_deg)
+        if not all(math.isfinite(v) for v in readings) or abs(self.roll_deg) > WIND_LEVEL_DEG \
+                or self.airspeed_m_s < WIND_MIN_AIRSPEED_M_S:
+            return None
+        course, nose = math.radians(self.course_deg), math.radians(self.heading_deg)
+        tas = self.airspeed_m_s * tas_ratio
+        return (self.groundspeed_m_s * math.sin(course) - tas * math.sin(nose),
+                self.groundspeed_m_s * math.cos(course) - tas * math.cos(nose))

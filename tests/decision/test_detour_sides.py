@@ -135,3 +135,65 @@ def test_the_reflexs_hard_turn_circles_beside_the_course_only_where_circling_on_
     assert task._turn_circle(s, "right", north, walled) is None
     task.cfg = replace(task.cfg, avoidance=replace(task.cfg.avoidance, actuation="rc_override"))
     assert task._turn_circle(s, "right", north, clear_sweep(head=True)) is None
+
+
+def crabbed_north(task: DecisionTask, wind_east_m_s: float, **reading: float) -> VehicleState:
+    """Tracking north at 10 m/s through the air, the nose turned into a wind blowing toward the east."""
+    flying_north(task, 0.0)
+    ground = math.sqrt(100.0 - wind_east_m_s ** 2)
+    nose = -math.degrees(math.asin(wind_east_m_s / 10.0)) % 360.0
+    values = dict(e_m=0.0, n_m=0.0, alt_rel_m=50.0, heading_deg=nose, course_deg=0.0, groundspeed_m_s=ground,
+                  airspeed_m_s=10.0, roll_deg=0.0)
+    values.update(reading)
+    return VehicleState(**values)
+
+
+@pytest.mark.parametrize("wind", [3.0, 5.0])
+def test_a_detour_is_flown_in_the_wind_the_telemetry_tells_so_the_upwind_side_passes_wider(wind):
+    """A tower on the track 45 m ahead, a wind from the west: the telemetry's ground velocity less the air's along
+    the nose tells it (``VehicleState.wind_en``), and each side's flight drifts with it. Turning upwind the
+    circle is tighter over the ground and passes wider; turning downwind it is carried toward the tower. Flown
+    as before (in still air, at the speed over the ground, from the course) the two came out alike."""
+    goal, north = np.array([[0.0, 300.0]]), np.array([0.0, 1.0])
+
+    def margins(s: VehicleState) -> dict[str, float]:
+        task = task_with([(0.0, 45.0, 10.0)])
+        at = crabbed_north(task, wind, **{k: getattr(s, k) for k in ("airspeed_m_s", "roll_deg")})
+        offset = task.cfg.avoidance.temp_tp_offset_m
+        out = {}
+        for side in ("left", "right"):
+            rr = plan_reroute((0.0, 0.0), 0.0, (0.0, 45.0, 25.0), goal, side, offset, course=north)
+            out[side] = task._detour_margin(rr, goal, at, north, task._turn_circle(at, side, math.pi / 2))
+        return out
+
+    s = crabbed_north(task_with([]), wind)
+    assert s.wind_en() == pytest.approx((wind, 0.0), abs=1e-9)
+    told = margins(s)
+    assert told["left"] > told["right"] + 0.5 * wind, told
+    # without an airspeed reading no wind is known: the old flight, one side as good as the other
+    untold = margins(replace(s, airspeed_m_s=math.nan))
+    assert untold["left"] == pytest.approx(untold["right"], abs=0.1), untold
+    # banked, the nose is no measure of the air's course: no estimate from that snapshot
+    assert replace(s, roll_deg=30.0).wind_en() is None
+
+
+def test_a_turn_in_force_is_reversed_only_where_its_own_flight_comes_near_what_is_mapped():
+    """The turn left round a tower meets more beyond it, 63 m on: flown on, the left turn passes it by ~9 m
+    (6 m inside its keep-out), the right would stay out. A reversal is flown from a bank the other way and
+    predicted on a map still being found, whose unseen part lies across the nose (bench avoid seed 100: two
+    turns predicted to pass low buildings by 12.6 and 7.3 m were reversed for sides predicted a few metres
+    better, and both collided), so the turn goes on; it is reversed where it would come within
+    TURN_KEPT_CLEARANCE_M of what is mapped (the first case of the test above: 1.6 m)."""
+    from pathguard.decision.task import TURN_KEPT_CLEARANCE_M
+
+    task = task_with([(0.0, 0.0, 14.6), (25.7, 62.8, 10.0)], tps=[(45.0, -30.0), (167.7, -188.0), (267.7, 116.9)])
+    s = flying(task, -10.0, 22.0, 80.0)
+    task.manoeuvre = Manoeuvre("turn", 1, {1}, NOW, side="left", next_tp=2)
+    sweep = clear_sweep(head=True)
+    row = task.table.decide({n: b.blocked for n, b in sweep.items()})
+    beyond = next(o for o in task.obstacles.obstacles if o.id == 2)
+    rr, flown, _ = task._plan_detour(row, {1, 2}, sweep, s, beyond, task.remaining, "left")
+    cap = task.cfg.avoidance.safety_radius_m
+    assert flown["right"] > flown["left"] + SIDE_BETTER_M and flown["right"] >= -SIDE_REVERSE_M, flown
+    assert flown["left"] + cap > TURN_KEPT_CLEARANCE_M, flown  # clear of the body, inside the keep-out
+    assert "left" == rr.side, flown
