@@ -94,14 +94,17 @@ async def test_a_reroute_flies_both_sides_and_takes_the_one_that_stays_out_of_th
     assert summary["min_clearance_m"] >= 2.0, summary
 
 
-# survey_towers 13.97 m, tower_near_home 14.27 m, staggered_towers 14.11 m (one flight each at 25x)
+# survey_towers 13.97 m, tower_near_home 14.27 m, staggered_towers 14.11 m (one flight each at 25x);
+# crosswind_tower 14.95-16.76 m over four with the detour flown in the telemetry's wind (10.74 m before)
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize(("name", "towers"), [("survey_towers", 2), ("tower_near_home", 1), ("staggered_towers", 1)])
+@pytest.mark.parametrize(("name", "towers"), [("survey_towers", 2), ("tower_near_home", 1), ("staggered_towers", 1),
+                                              ("crosswind_tower", 1)])
 async def test_towers_on_a_surveys_long_legs_near_home_and_staggered_are_passed_by_the_margin(name, towers, tmp_path):
     """Towers where the shipped scenarios have none: four near the middles of the 100-point survey's long legs,
     one on the last leg 90 m short of Home (little room left before the mission ends there), three staggered on
-    one leg. Each met is passed by 10 m or more (the clearance the avoidance is sized for), every TP is taken
-    once and the flight ends at Home on a verified mission."""
+    one leg, one on a leg flown crabbed in a 5 m/s crosswind with gusts. Each met is passed by 10 m or more (the
+    clearance the avoidance is sized for), every TP is taken once and the flight ends at Home on a verified
+    mission."""
     summary, h = await fly_honestly(f"layouts/{name}", tmp_path, timeout_s=240.0)
     assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"]), summary
     assert summary["tps_planned"] == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
