@@ -945,8 +945,8 @@ class DecisionTask:
         model = self._flying_at(s)
         check = RouteCheck(model, self.cfg.mission.acceptance_radius_m, self.cfg.avoidance.safety_radius_m,
                            start_xy=(float(s.e_m), float(s.n_m)),
-                           start_heading_rad=self._air_heading_ccw_rad(s, course), start_roll_rad=_roll_rad(s),
-                           turn_first=circle, wind_en=self._wind(s) or (0.0, 0.0))
+                           start_heading_rad=self._air_heading_ccw_rad(s, _course_ccw_rad(s, course)),
+                           start_roll_rad=_roll_rad(s), turn_first=circle, wind_en=self._wind(s) or (0.0, 0.0))
         goal = remaining_xy[rr.next_tp] if len(remaining_xy) and rr.next_tp >= 0 else np.zeros(2)
         points = np.vstack([self._position(s), rr.temporary_xy, goal])
         bodies = [(o.x_m, o.y_m, o.radius_m) for o in self.obstacles.obstacles]
@@ -977,9 +977,8 @@ class DecisionTask:
                 bodies.append((pos[0] + r * side_x, pos[1] + r * side_y, 0.0))
         if not bodies:
             return circle
-        air = self._air_heading_ccw_rad(s, None) if self._wind(s) is not None else course_ccw_rad
-        track = loiter_track(circle, self._flying_at(s), pos, air, start_roll_rad=_roll_rad(s),
-                             wind_en=self._wind(s) or (0.0, 0.0))
+        track = loiter_track(circle, self._flying_at(s), pos, self._air_heading_ccw_rad(s, course_ccw_rad),
+                             start_roll_rad=_roll_rad(s), wind_en=self._wind(s) or (0.0, 0.0))
         b = np.asarray(bodies, dtype=float)
         gap = np.hypot(track[:, None, 0] - b[None, :, 0], track[:, None, 1] - b[None, :, 1]) - b[None, :, 2]
         return circle if float(gap.min()) >= 0.5 * self.cfg.avoidance.safety_radius_m else None
@@ -1009,12 +1008,12 @@ class DecisionTask:
             self._wind_en = wind
         return self._wind_en
 
-    def _air_heading_ccw_rad(self, s: VehicleState, course: Any) -> float:
+    def _air_heading_ccw_rad(self, s: VehicleState, course_ccw_rad: float) -> float:
         """Where a prediction flown in the wind starts pointing: the nose (the course through the air); in still
-        air, or with no heading, the course over the ground."""
+        air, or with no heading, ``course_ccw_rad`` (the course over the ground)."""
         if self._wind(s) is not None and math.isfinite(s.heading_deg):
             return math.radians(90.0 - s.heading_deg)
-        return _course_ccw_rad(s, course)
+        return course_ccw_rad
 
     def _turn_radius(self, s: VehicleState) -> float | None:
         """The tightest circle the aircraft may bank for at its airspeed (None: nothing known of it)."""
