@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from pathguard.ardupilot import PlaneMode
+from pathguard.flight_model import eas2tas
 
 NAN = float("nan")
 WIND_LEVEL_DEG = 10.0  # banked further, the nose is no measure of the course through the air
@@ -91,6 +92,17 @@ class VehicleState:
     @property
     def ready(self) -> bool:
         return self.position_valid and self.home is not None
+
+    def turn_speed_m_s(self) -> float:
+        """The speed a turn away from what lies ahead is sized for: the faster of groundspeed and true airspeed
+        (ISA at the height flown). A tailwind closes on the obstacle faster; a crosswind, a headwind or a gust
+        slows the closing over the ground but not the turn, which is flown in the air. NaN without groundspeed."""
+        if not math.isfinite(self.groundspeed_m_s):
+            return math.nan
+        if not math.isfinite(self.airspeed_m_s):
+            return self.groundspeed_m_s
+        tas = self.airspeed_m_s * (eas2tas(self.alt_amsl_m) if math.isfinite(self.alt_amsl_m) else 1.0)
+        return max(self.groundspeed_m_s, tas)
 
     def wind_en(self, tas_ratio: float = 1.0) -> tuple[float, float] | None:
         """The wind (m/s toward east, north) this snapshot implies: the ground velocity less the air's, the true

@@ -136,12 +136,13 @@ class Daemon:
         return Attitude(s.alt_rel_m, s.pitch_deg, s.roll_deg)
 
     def _avoid_distance(self, speed_m_s: float | None = None) -> float | None:
-        """Metres ahead a turn needs now (groundspeed; the autopilot's bank limit and L1) to pass the safety radius."""
+        """Metres ahead a turn needs now (the autopilot's bank limit and L1) to pass the safety radius, at the
+        state's ``turn_speed_m_s`` (groundspeed, or true airspeed where a crosswind or headwind is the faster)."""
         if speed_m_s is None:
             s = self.vehicle.state if self.vehicle else None
-            if s is None or not math.isfinite(s.groundspeed_m_s):
+            speed_m_s = s.turn_speed_m_s() if s is not None else math.nan
+            if not math.isfinite(speed_m_s):
                 return None
-            speed_m_s = s.groundspeed_m_s
         aircraft = self.vehicle.aircraft if self.vehicle else Aircraft()
         key = (aircraft, speed_m_s, self.cfg.avoidance.safety_radius_m)
         if key != self._avoid_key:  # asked for every LIDAR reading; the speed changes with telemetry only

@@ -10,6 +10,10 @@ from pathguard.sim.scenario import load_scenario
 from pathguard.testing import SimHarness
 
 SPEEDUP = 25.0
+# The slowed flight's clearance depends on how soon the reflex's commands take effect: each MAVLink round trip
+# is wall milliseconds, so 25 times longer in flight time at 25x. Loaded by the suite's two workers, the turn
+# began 0.3-0.8 s after the decision and GUIDED's return to cruise lasted up to 1.4 s (3 m of clearance, not 14).
+SLOWED_SPEEDUP = 10.0
 
 
 async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_at_the_end(tmp_path):
@@ -18,9 +22,9 @@ async def test_a_fast_aircraft_is_slowed_to_what_the_sensor_allows_and_restored_
     base = load_scenario("figure6")
     scenario = replace(base, vehicle=replace(base.vehicle, cruise_m_s=18.0, airspeed_max_m_s=22.0,
                                              airspeed_min_m_s=9.0))
-    async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path) as h:
+    async with SimHarness(scenario, speedup=SLOWED_SPEEDUP, out_dir=tmp_path) as h:
         first = await h.wait_for("speed_limit", timeout=60)
-        await asyncio.sleep(25.0 / SPEEDUP)  # TECS settles on the new airspeed
+        await asyncio.sleep(25.0 / SLOWED_SPEEDUP)  # TECS settles on the new airspeed
         assert abs(first["airspeed_m_s"] - h.sim.truth.airspeed_m_s) < 0.5
         assert await h.finished(timeout=150)
         summary = h.write_report()

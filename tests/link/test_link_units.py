@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from pathguard.aircraft import Aircraft
 from pathguard.errors import ConfigError
+from pathguard.flight_model import eas2tas
+from pathguard.link.state import VehicleState
 from pathguard.link.surfaces import RcMap, SurfaceCommand, command_pwm, override_channels, release_channels
 from pathguard.link.transport import Endpoint, parse_url
 from pathguard.link.wire import Wire
@@ -129,3 +134,19 @@ def test_table_1_throttle_is_a_change_on_the_throttle_flown(flown_pct: float) ->
         assert round(1000 + want * 10) == pwm[3], row
         if row.decision in ("climb", "sharp_climb"):
             assert pwm[3] >= round(1000 + base * 10)
+
+
+def test_a_turn_is_sized_for_the_air_it_flies_in_not_the_slower_groundspeed_of_a_crosswind_or_gust() -> None:
+    """Crabbed in a 5 m/s crosswind at 10 m/s the aircraft closes at 8.7 m/s over the ground (6.8 in a gust), but
+    it turns in the air at 10: the head's block distance sized at the groundspeed was 4-9 m short, so a tower
+    on the track was turned from late. A tailwind closes faster than the airspeed, and the groundspeed holds."""
+    aircraft = Aircraft()
+    level = {"alt_amsl_m": 0.0, "airspeed_m_s": 10.0}  # sea level: true airspeed is the equivalent one
+    crab = VehicleState(groundspeed_m_s=6.75, **level)
+    tail = VehicleState(groundspeed_m_s=13.0, **level)
+    assert crab.turn_speed_m_s() == pytest.approx(10.0) and tail.turn_speed_m_s() == 13.0
+    assert aircraft.avoid_distance_m(crab.turn_speed_m_s(), 15.0) - aircraft.avoid_distance_m(6.75, 15.0) > 5.0
+    high = VehicleState(groundspeed_m_s=6.75, airspeed_m_s=10.0, alt_amsl_m=3000.0)
+    assert high.turn_speed_m_s() == pytest.approx(10.0 * eas2tas(3000.0))  # thinner air: a faster true airspeed
+    assert math.isnan(VehicleState().turn_speed_m_s())
+    assert VehicleState(groundspeed_m_s=9.0).turn_speed_m_s() == 9.0  # no airspeed reading: the groundspeed
