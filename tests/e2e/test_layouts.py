@@ -98,7 +98,9 @@ async def test_a_reroute_flies_both_sides_and_takes_the_one_that_stays_out_of_th
 
 
 # survey_towers 13.97 m, tower_near_home 14.27 m, staggered_towers 14.11 m (one flight each at 25x);
-# crosswind_tower 14.95-16.76 m over four with the detour flown in the telemetry's wind (10.74 m before)
+# crosswind_tower 14.95-16.76 m over four with the detour flown in the telemetry's wind (10.74 m before); with the
+# block distance at the groundspeed a gust's slower closing had the tower turned from late: 8.41 m at seed 6 and,
+# once in CI, 2.22 m; at the airspeed 14.36-21.72 m over seeds 0-7 (``VehicleState.turn_speed_m_s``)
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize(("name", "towers"), [("survey_towers", 2), ("tower_near_home", 1), ("staggered_towers", 1),
                                               ("crosswind_tower", 1)])
