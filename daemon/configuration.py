@@ -173,6 +173,9 @@ class AvoidanceConfig:
     temp_tp_offset_m: float = field(default=60.0, metadata=meta(
         "lateral offset of the NN reroute's temporary target points from the obstacle", min=1.0))
     climb_m: float = field(default=20.0, metadata=meta("altitude gain for 'climb'", min=1.0))
+    takeoff_airspeed_hold: bool = field(default=True, metadata=meta(
+        "at start-up set the autopilot's TKOFF_OPTIONS bit 0 (with an airspeed sensor) so that NAV_TAKEOFF's "
+        "climb holds the airspeed pathguard asks instead of full throttle"))
     sharp_climb_m: float = field(default=40.0, metadata=meta("altitude gain for 'sharp_climb'",
                                                              min=1.0))
     obstacle_ttl_s: float = field(default=900.0, metadata=meta(

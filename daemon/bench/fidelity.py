@@ -26,6 +26,8 @@ HELP = "built-in simulator vs ArduPlane SITL on the same scenarios: outcome, tim
 # reroute to a side; climb: a climb over a low obstacle.
 SCENARIOS = ("no_obstacle", "figure6", "left_turn", "climb")
 TARGETS = {"time_diff_pct": 5.0, "distance_diff_pct": 5.0, "track_p95_m": 15.0}
+TKOFF_LVL_ALT_M = 10.0  # ArduPlane's default: below it the takeoff climbs at full throttle whatever TKOFF_OPTIONS
+CLIMB_OUT_M = 200.0
 TRACK_WINDOW_M = 100.0  # along-track: wider than 5 % of a flight's length, narrower than the loops it flies
 
 
@@ -128,7 +130,8 @@ def physics(flown: dict[str, Any]) -> dict[str, float | None]:
     """The aircraft's behaviour as the flight shows it."""
     s = airborne(flown["samples"])
     out: dict[str, Any] = {"turn_radius_m": None, "roll_in_s": None, "climb_rate_m_s": None,
-                           "takeoff_distance_m": None, "upload_ms_per_item": None, "takeoff_turn": None}
+                           "takeoff_distance_m": None, "climb_out_m_s": None, "upload_ms_per_item": None,
+                           "takeoff_turn": None}
     if len(s) < 10:
         return out
     t, xy, alt, roll = s[:, 0], s[:, 1:3], s[:, 3], s[:, 4]
@@ -158,6 +161,15 @@ def physics(flown: dict[str, Any]) -> dict[str, float | None]:
     up = np.flatnonzero(alt >= flown["takeoff_alt_m"] - 1.0)
     if len(up):
         out["takeoff_distance_m"] = round(float(np.hypot(*(xy[up[0]] - xy[0]))), 1)
+    # How fast the climb-out still flies CLIMB_OUT_M past TKOFF_LVL_ALT (by distance flown, which a SITL clock
+    # running slow under load does not move): ~21 m/s at full throttle on SITL's airframe, ~15 with TECS
+    # holding the airspeed (TKOFF_OPTIONS bit 0)
+    lvl = np.flatnonzero(alt >= TKOFF_LVL_ALT_M)
+    if len(lvl):
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy[lvl[0]:], axis=0).T))])
+        later = np.flatnonzero(along >= CLIMB_OUT_M)
+        if len(later):
+            out["climb_out_m_s"] = round(float(s[lvl[0] + later[0], 5]), 1)
     per_item = [e["upload_ms"] / e["items"] for e in flown["events"] if e["kind"] == "upload" and e.get("items")]
     if per_item:
         out["upload_ms_per_item"] = round(float(np.median(per_item)), 2)

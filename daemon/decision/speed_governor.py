@@ -5,6 +5,11 @@ limits it by the distance the LIDAR sees. The limit is DO_CHANGE_SPEED (accepted
 only, inside [AIRSPEED_MIN, AIRSPEED_MAX]); ArduPlane forgets it on every mode change (Mode::enter),
 so it is sent again on each entry to AUTO or GUIDED, and cruise is restored (-2) when the flight ends.
 
+NAV_TAKEOFF climbs at full throttle (SITL's plane leaves it at ~28 m/s, where no turn fits in a 40 m
+sensor's range) unless TKOFF_OPTIONS bit 0 lets TECS hold the airspeed asked, above TKOFF_LVL_ALT and
+with an airspeed sensor (``Plane::takeoff_calc_throttle``): ``hold_takeoff_airspeed`` sets it where the
+config allows, so the climb-out is flown at the speed the sensor protects too.
+
 The range bounds the speed over the ground toward what lies ahead, not the airspeed: with a tailwind
 the aircraft closes on an obstacle at airspeed plus wind. The tailwind along the track (groundspeed
 less airspeed, averaged over a few seconds of flight so a gust does not move the limit) is taken off
@@ -34,6 +39,7 @@ STEP_M_S = 0.5  # a tailwind moves the limit in these steps, so telemetry's nois
 # not known (15 K off ISA is 2.6 % of true airspeed; SITL's air is 6 % over its equivalent airspeed, ISA's 3 %)
 DEADBAND_M_S = 0.5
 STILL_FRACTION = 0.05
+TAKEOFF_THROTTLE_RANGE = 1  # TKOFF_OPTIONS bit 0: TECS flies the takeoff climb between its throttle limits
 
 
 class SpeedGovernor:
@@ -50,6 +56,33 @@ class SpeedGovernor:
         self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)
         self._applied_mode: int | None = None  # the mode in which the limit was last accepted
         self._seen_t: float | None = None
+
+    async def hold_takeoff_airspeed(self, allowed: bool = True) -> None:
+        """Before the mission: set TKOFF_OPTIONS bit 0 (``allowed``, with an airspeed sensor in use) so that the
+        takeoff climb is flown at the airspeed asked, not at full throttle; told (``takeoff_throttle``) either
+        way, with why where it stays at full throttle."""
+        options, sensor = await asyncio.gather(self.vehicle.read_param("TKOFF_OPTIONS", 0.6),
+                                               self.vehicle.read_param("ARSPD_USE", 0.6))
+        set_now = False
+        if options is None:
+            why = "this firmware has no TKOFF_OPTIONS (ArduPlane 4.5+)"
+        elif int(options) & TAKEOFF_THROTTLE_RANGE:
+            why = None
+        elif not sensor:
+            why = "no airspeed sensor in use (ARSPD_USE 0): TKOFF_OPTIONS bit 0 needs one"
+        elif not allowed:
+            why = "[avoidance] takeoff_airspeed_hold is off"
+        else:
+            got = await self.vehicle.set_param("TKOFF_OPTIONS", float(int(options) | TAKEOFF_THROTTLE_RANGE))
+            set_now = got is not None and bool(int(got) & TAKEOFF_THROTTLE_RANGE)
+            why = None if set_now else "the autopilot did not take TKOFF_OPTIONS"
+        tecs = why is None
+        text = ("the takeoff climb holds the airspeed asked (TKOFF_OPTIONS bit 0" + (", set by pathguard)" if set_now
+                                                                                     else ")") if tecs
+                else f"the takeoff climbs at full throttle, faster than the sensor protects until it slows: {why}")
+        if not tecs:
+            log.warning("takeoff_throttle", text=text)
+        self.events.emit("takeoff_throttle", tecs=tecs, set_by_pathguard=set_now, text=text)
 
     def limit_for(self, tailwind_m_s: float) -> float | None:
         """The airspeed to fly with ``tailwind_m_s`` along the track: the plan's, or lower so that the

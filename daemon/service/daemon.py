@@ -185,6 +185,8 @@ class Daemon:
                 if not plan.protected:  # the event below logs it at info too
                     log.warning("speed_plan", text=plan.describe())
                 self.events.emit("speed_plan", **plan.summary())
+                if not in_flight(vehicle.state):
+                    await self.speed.hold_takeoff_airspeed(cfg.avoidance.takeoff_airspeed_hold)
                 await self._fly(vehicle, worker, stop)
             finally:
                 if self.decision is not None:

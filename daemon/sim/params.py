@@ -50,6 +50,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FS_LONG_TIMEOUT", 5.0, _F, "s without GCS heartbeat before the long failsafe"),
     ParamSpec("FS_LONG_ACTN", 1, _I8, "long failsafe action: 0 continue (AUTO), 1 RTL, 2 glide"),
     ParamSpec("THROTTLE_NUDGE", 1, _I8, "throttle stick above half raises airspeed in auto modes"),
+    ParamSpec("ARSPD_USE", 1, _I8, "airspeed sensor used for flight control"),
+    ParamSpec("TKOFF_OPTIONS", 0, _I16, "bit 0: TECS holds the airspeed in the takeoff climb (airspeed sensor "
+                                          "needed) instead of full throttle"),
+    ParamSpec("TKOFF_LVL_ALT", 10.0, _F, "m, below it the takeoff climbs level-winged at full throttle"),
 )
 
 ALIASES = {

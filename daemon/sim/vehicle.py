@@ -300,7 +300,7 @@ class Vehicle:
 
     def _limits(self) -> Limits:
         p = self.params
-        if self._taking_off():
+        if self._taking_off() and not self._takeoff_by_tecs():
             return Limits(math.radians(p["ROLL_LIMIT_DEG"]), self.takeoff_climb_m_s, p["TECS_SINK_MAX"],
                           p["AIRSPEED_MIN"], max(p["AIRSPEED_MAX"], self.takeoff_airspeed_m_s),
                           bool(p["STALL_PREVENTION"]))
@@ -309,6 +309,14 @@ class Vehicle:
 
     def _taking_off(self) -> bool:
         return self.mode in (Mode.AUTO, Mode.TAKEOFF) and self.nav.kind == "takeoff"
+
+    def _takeoff_by_tecs(self) -> bool:
+        """TKOFF_OPTIONS bit 0 with an airspeed sensor, above TKOFF_LVL_ALT: TECS flies the takeoff climb at the
+        airspeed asked (AIRSPEED_CRUISE or DO_CHANGE_SPEED's) within the throttle range, not at full throttle
+        (``Plane::takeoff_calc_throttle``)."""
+        p = self.params
+        return bool(int(p["TKOFF_OPTIONS"]) & 1) and p["ARSPD_USE"] > 0 and not self.state.on_ground \
+            and self.state.u_m >= p["TKOFF_LVL_ALT"]
 
     def _sticks(self, now_wall: float) -> Sticks:
         p = self.params
@@ -355,7 +363,7 @@ class Vehicle:
                               liftoff_m_s=LIFTOFF_FRACTION * self.takeoff_airspeed_m_s)
             return Demand(0.0, p["TECS_CLMB_MAX"], self.airspeed_target_m_s)
         bank, climb = self._guidance(target, dt)
-        taking_off = target.kind == "takeoff"
+        taking_off = target.kind == "takeoff" and not self._takeoff_by_tecs()
         speed = self.takeoff_airspeed_m_s if taking_off else self.airspeed_target_m_s
         if sticks.any_override:
             mixing = int(p["STICK_MIXING"])

@@ -67,3 +67,28 @@ async def test_a_tailwind_leg_is_flown_slower_and_cruise_comes_back_into_wind(tm
         assert await h.finished(timeout=120)
         summary = h.write_report()
     assert (True, 0) == (summary["completed"], summary["collisions"])
+
+
+async def test_the_takeoff_climb_holds_the_airspeed_asked_where_an_airspeed_sensor_lets_it(tmp_path):
+    """NAV_TAKEOFF climbs at full throttle (SITL's airframe: ~20 m/s still, 10 s past TKOFF_LVL_ALT) unless
+    TKOFF_OPTIONS bit 0 lets TECS hold the airspeed asked: pathguard sets it before the mission, and the climb-out
+    slows to cruise sooner. Without an airspeed sensor (ARSPD_USE 0) the bit does nothing: it is left, and told."""
+    def climb_out_m_s(h: SimHarness) -> float:  # groundspeed 10 s past 10 m (fidelity's climb_out_m_s)
+        samples = [(t, alt, gs) for t, _e, _n, alt, _roll, gs in h.flight.samples]
+        up = next(t for t, alt, _ in samples if alt >= 10.0)
+        return next(gs for t, _, gs in samples if t >= up + 10.0)
+
+    base = load_scenario("no_obstacle")
+    runs = {}
+    for name, params in (("held", {}), ("no_sensor", {"ARSPD_USE": 0.0})):
+        scenario = replace(base, vehicle=replace(base.vehicle, params=params))
+        async with SimHarness(scenario, speedup=SPEEDUP, out_dir=tmp_path / name) as h:
+            told = await h.wait_for("takeoff_throttle", timeout=60)
+            await h.wait_for("tp_reached", timeout=60)
+            runs[name] = (told, h.sim.params["TKOFF_OPTIONS"], climb_out_m_s(h))
+    (held, held_bit, held_m_s), (bare, bare_bit, bare_m_s) = runs["held"], runs["no_sensor"]
+    assert (True, True, 1.0) == (held["tecs"], held["set_by_pathguard"], held_bit), held
+    assert (False, False, 0.0) == (bare["tecs"], bare["set_by_pathguard"], bare_bit), bare
+    assert "ARSPD_USE 0" in bare["text"]
+    # seen: 15.4 against 20.6 m/s
+    assert held_m_s < bare_m_s - 3.0, (held_m_s, bare_m_s)

@@ -83,6 +83,13 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
         assert all(measured[k] is not None for k in ("turn_radius_m", "climb_rate_m_s", "takeoff_distance_m",
                                                      "upload_ms_per_item")), measured
     assert row["track_m"]["p95"] is not None
+    # pathguard sets TKOFF_OPTIONS bit 0 on both, so TECS holds the airspeed in the climb-out: 200 m past 10 m
+    # SITL flew 14.9 m/s and the built-in 16.9 (at full throttle, with takeoff_airspeed_hold off: 21.4 and 24.4)
+    for flight in (builtin, sitl):
+        told = [e for e in flight["events"] if e["kind"] == "takeoff_throttle"]
+        assert [(True, True)] == [(e["tecs"], e["set_by_pathguard"]) for e in told], told
+    assert row["builtin"]["climb_out_m_s"] < 18.5 and row["sitl"]["climb_out_m_s"] < 18.5, row
+    assert abs(row["builtin"]["climb_out_m_s"] - row["sitl"]["climb_out_m_s"]) < 3.5, row
     # The turn back over Home after the climb-out is decided by the mission's point beside it: the same on both.
     assert row["builtin"]["takeoff_turn"] in ("left", "right"), row
     assert row["builtin"]["takeoff_turn"] == row["sitl"]["takeoff_turn"], row
