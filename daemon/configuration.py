@@ -112,7 +112,8 @@ class LidarConfig:
     max_range_m: float = field(default=40.0, metadata=meta(
         "longest range the sensor reports (LIDAR-Lite v3: 40 m)", min=1.0, max=500.0))
     block_mode: Literal["turn", "range", "ttc"] = field(default="turn", metadata=meta(
-        "head blocked when closer than a turn at the current groundspeed and the autopilot's bank limit needs "
+        "head blocked when closer than a turn at the current speed (groundspeed, or true airspeed where faster) and "
+        "the autopilot's bank limit needs "
         "to pass by avoidance.safety_radius_m ('turn', never below block_range_m), or when range < "
         "block_range_m ('range'), or time to collision < block_ttc_s ('ttc')"))
     block_range_m: float = field(default=20.0, metadata=meta(

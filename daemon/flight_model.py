@@ -24,6 +24,10 @@ AIRSPEED_DECEL_M_S2 = 0.7  # level; SITL's plane: ~0.65 m/s^2 from 17 m/s after 
 TAKEOFF_ACCEL_M_S2 = 8.3  # SITL's plane at full throttle: 0 to 18 m/s in ~2 s on the ground
 TAKEOFF_CLIMB_ACCEL_M_S2 = 3.0  # ... and 15 to 26 m/s in the ~4 s climb to 30 m
 LANDED_DECEL_M_S2 = 3.0
+# SITL's plane in NAV_TAKEOFF with TKOFF_OPTIONS bit 0, above TKOFF_LVL_ALT: TECS holds the climb and throttles
+# back. Fitted to no_obstacle's climb-out (cruise 10 m/s) by distance past 10 m: 20.0, 18.0 and 14.8 m/s at 100,
+# 150 and 200 m, against SITL's 21.7, 16.0 and 14.9
+TECS_TAKEOFF_DECEL_M_S2 = 1.2
 # Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it up to
 # its 22 m/s cruise (measured over its banked samples at 8-24 m/s), so the L1 loop banks harder for the same
 # circle; faster, as it leaves a full-throttle takeoff at 28-30 m/s, at ~0.5 (0.50-0.58 at 24-34 m/s in
@@ -87,6 +91,7 @@ class Demand:
     takeoff_roll: bool = False  # on the ground: accelerate and lift off at minimum airspeed (or liftoff_m_s)
     liftoff_m_s: float = 0.0
     full_throttle: bool = False  # the takeoff climb: airspeed rises at TAKEOFF_CLIMB_ACCEL_M_S2
+    trading: bool = False  # TECS trades airspeed for height (TKOFF_OPTIONS' climb): sheds TECS_TAKEOFF_DECEL_M_S2
 
 
 class Wind:
@@ -136,6 +141,8 @@ def step(state: AircraftState, demand: Demand, limits: Limits, wind_en: tuple[fl
     dv = v_cmd - state.airspeed_m_s
     accel = TAKEOFF_CLIMB_ACCEL_M_S2 if demand.full_throttle else AIRSPEED_ACCEL_M_S2
     decel = AIRSPEED_DECEL_M_S2 / math.cos(state.roll_rad) ** 2  # the induced drag of a bank: load factor squared
+    if demand.trading:
+        decel = max(decel, TECS_TAKEOFF_DECEL_M_S2)
     state.airspeed_m_s += max(-decel * dt, min(accel * dt, dv))
 
     climb_max = limits.climb_m_s

@@ -300,7 +300,7 @@ class Vehicle:
 
     def _limits(self) -> Limits:
         p = self.params
-        if self._taking_off() and not self._takeoff_by_tecs():
+        if self._taking_off():  # the climb as steep with TKOFF_OPTIONS: TECS trades the airspeed for it
             return Limits(math.radians(p["ROLL_LIMIT_DEG"]), self.takeoff_climb_m_s, p["TECS_SINK_MAX"],
                           p["AIRSPEED_MIN"], max(p["AIRSPEED_MAX"], self.takeoff_airspeed_m_s),
                           bool(p["STALL_PREVENTION"]))
@@ -363,7 +363,8 @@ class Vehicle:
                               liftoff_m_s=LIFTOFF_FRACTION * self.takeoff_airspeed_m_s)
             return Demand(0.0, p["TECS_CLMB_MAX"], self.airspeed_target_m_s)
         bank, climb = self._guidance(target, dt)
-        taking_off = target.kind == "takeoff" and not self._takeoff_by_tecs()
+        trading = target.kind == "takeoff" and self._takeoff_by_tecs()
+        taking_off = target.kind == "takeoff" and not trading
         speed = self.takeoff_airspeed_m_s if taking_off else self.airspeed_target_m_s
         if sticks.any_override:
             mixing = int(p["STICK_MIXING"])
@@ -378,7 +379,7 @@ class Vehicle:
                 bank = sticks.roll * limit if abs(_dz(sticks.roll)) > 0 else bank
             if p["THROTTLE_NUDGE"] and sticks.throttle > 0.5 and target.kind != "takeoff":
                 speed += (sticks.throttle - 0.5) / 0.5 * (p["AIRSPEED_MAX"] - speed)
-        return Demand(bank, climb, speed, full_throttle=taking_off)
+        return Demand(bank, climb, speed, full_throttle=taking_off, trading=trading)
 
     def _active_target(self) -> NavTarget:
         if self.mode == Mode.AUTO:
