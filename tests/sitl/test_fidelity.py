@@ -84,7 +84,7 @@ async def test_no_obstacle_means_the_same_on_both_and_the_physics_is_measured(si
                                                      "upload_ms_per_item")), measured
     assert row["track_m"]["p95"] is not None
     # pathguard sets TKOFF_OPTIONS bit 0 on both, so TECS holds the airspeed in the climb-out: 200 m past 10 m
-    # SITL flew 14.9 m/s and the built-in 16.9 (at full throttle, with takeoff_airspeed_hold off: 21.4 and 24.4)
+    # SITL flew 14.9 m/s and the built-in 14.8 (at full throttle, with takeoff_airspeed_hold off: 21.4 and 24.4)
     for flight in (builtin, sitl):
         told = [e for e in flight["events"] if e["kind"] == "takeoff_throttle"]
         assert [(True, True)] == [(e["tecs"], e["set_by_pathguard"]) for e in told], told
