@@ -88,12 +88,15 @@ def test_the_record_holds_both_pictures_with_their_panels(flight: Flight) -> Non
         assert image.shape[0] > 500 and image.shape[1] > 500 and image.std() > 0.05, name
     review = load_record(flight.out)
     assert not review.problems
-    # Every verified upload is in the record: figure6's story first (the tour, the NN reroute, the SGA replan);
-    # a loaded machine's late flight may add a resume route of its own (the map grew onto the route in force).
+    # Every verified upload is in the record, figure6's story in its order (the tour, the NN reroute, the SGA
+    # replan). A loaded machine's flight may add routes of its own between or after: a resume (the map grew onto
+    # the route in force), a LIDAR failsafe's raised route and its clearing (readings late on a starved loop).
     events = [json.loads(line) for line in (flight.out / "events.jsonl").read_text().splitlines()]
     routes = [r["source"] for r in review.routes]
     assert routes == [e["source"] for e in events if e["kind"] == "upload" and e.get("verified")]
-    assert len(review.samples) > 500 and ["initial", "nn", "sga"] == routes[:3], routes
+    story = iter(routes)
+    assert "initial" == routes[0] and all(step in story for step in ("nn", "sga")), routes
+    assert len(review.samples) > 500
     figure = timeline_figure(review)
     labels = " ".join(f"{ax.get_title()} {ax.get_ylabel()}".lower() for ax in figure.axes)
     for panel in ("range", "blocked", "mode", "altitude", "clearance"):
