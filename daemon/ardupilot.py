@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+# TKOFF_OPTIONS bit 0: with an airspeed sensor, TECS flies NAV_TAKEOFF's climb above TKOFF_LVL_ALT between its
+# throttle limits at the airspeed asked, not at full throttle (Plane::takeoff_calc_throttle)
+TKOFF_THROTTLE_RANGE = 1
+
 
 class PlaneMode(IntEnum):
     """ArduPlane flight modes (HEARTBEAT custom_mode)."""

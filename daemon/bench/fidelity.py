@@ -20,13 +20,13 @@ import numpy as np
 
 from pathguard.commands import common
 from pathguard.planning.problem import cumulative_m
+from pathguard.sim.params import Params
 
 HELP = "built-in simulator vs ArduPlane SITL on the same scenarios: outcome, time, distance, track, physics"
 # no_obstacle: takeoff and 90-degree turns; figure6: a GUIDED reposition and NN reroute; left_turn: a
 # reroute to a side; climb: a climb over a low obstacle.
 SCENARIOS = ("no_obstacle", "figure6", "left_turn", "climb")
 TARGETS = {"time_diff_pct": 5.0, "distance_diff_pct": 5.0, "track_p95_m": 15.0}
-TKOFF_LVL_ALT_M = 10.0  # ArduPlane's default: below it the takeoff climbs at full throttle whatever TKOFF_OPTIONS
 CLIMB_OUT_M = 200.0
 TRACK_WINDOW_M = 100.0  # along-track: wider than 5 % of a flight's length, narrower than the loops it flies
 
@@ -164,9 +164,9 @@ def physics(flown: dict[str, Any]) -> dict[str, float | None]:
     # How fast the climb-out still flies CLIMB_OUT_M past TKOFF_LVL_ALT (by distance flown, which a SITL clock
     # running slow under load does not move): ~21 m/s at full throttle on SITL's airframe, ~15 with TECS
     # holding the airspeed (TKOFF_OPTIONS bit 0)
-    lvl = np.flatnonzero(alt >= TKOFF_LVL_ALT_M)
+    lvl = np.flatnonzero(alt >= Params()["TKOFF_LVL_ALT"])  # ArduPlane's default, as both simulators fly it
     if len(lvl):
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy[lvl[0]:], axis=0).T))])
+        along = cumulative_m(xy[lvl[0]:])
         later = np.flatnonzero(along >= CLIMB_OUT_M)
         if len(later):
             out["climb_out_m_s"] = round(float(s[lvl[0] + later[0], 5]), 1)

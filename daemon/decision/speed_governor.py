@@ -23,7 +23,7 @@ import math
 from typing import Any
 
 from pathguard.aircraft import SpeedPlan, speed_plan
-from pathguard.flight_model import eas2tas
+from pathguard.ardupilot import TKOFF_THROTTLE_RANGE
 from pathguard.link.errors import LinkError
 from pathguard.link.state import PlaneMode, mode_name
 from pathguard.logs import get_logger
@@ -39,7 +39,6 @@ STEP_M_S = 0.5  # a tailwind moves the limit in these steps, so telemetry's nois
 # not known (15 K off ISA is 2.6 % of true airspeed; SITL's air is 6 % over its equivalent airspeed, ISA's 3 %)
 DEADBAND_M_S = 0.5
 STILL_FRACTION = 0.05
-TAKEOFF_THROTTLE_RANGE = 1  # TKOFF_OPTIONS bit 0: TECS flies the takeoff climb between its throttle limits
 
 
 class SpeedGovernor:
@@ -66,21 +65,22 @@ class SpeedGovernor:
         set_now = False
         if options is None:
             why = "this firmware has no TKOFF_OPTIONS (ArduPlane 4.5+)"
-        elif int(options) & TAKEOFF_THROTTLE_RANGE:
+        elif int(options) & TKOFF_THROTTLE_RANGE:
             why = None
         elif not sensor:
             why = "no airspeed sensor in use (ARSPD_USE 0): TKOFF_OPTIONS bit 0 needs one"
         elif not allowed:
             why = "[avoidance] takeoff_airspeed_hold is off"
         else:
-            got = await self.vehicle.set_param("TKOFF_OPTIONS", float(int(options) | TAKEOFF_THROTTLE_RANGE))
-            set_now = got is not None and bool(int(got) & TAKEOFF_THROTTLE_RANGE)
+            got = await self.vehicle.set_param("TKOFF_OPTIONS", float(int(options) | TKOFF_THROTTLE_RANGE))
+            set_now = got is not None and bool(int(got) & TKOFF_THROTTLE_RANGE)
             why = None if set_now else "the autopilot did not take TKOFF_OPTIONS"
         tecs = why is None
-        text = ("the takeoff climb holds the airspeed asked (TKOFF_OPTIONS bit 0" + (", set by pathguard)" if set_now
-                                                                                     else ")") if tecs
-                else f"the takeoff climbs at full throttle, faster than the sensor protects until it slows: {why}")
-        if not tecs:
+        if tecs:
+            by = ", set by pathguard" if set_now else ""
+            text = f"the takeoff climb holds the airspeed asked (TKOFF_OPTIONS bit 0{by})"
+        else:
+            text = f"the takeoff climbs at full throttle, faster than the sensor protects until it slows: {why}"
             log.warning("takeoff_throttle", text=text)
         self.events.emit("takeoff_throttle", tecs=tecs, set_by_pathguard=set_now, text=text)
 
@@ -101,7 +101,7 @@ class SpeedGovernor:
         if not (math.isfinite(s.groundspeed_m_s) and math.isfinite(s.airspeed_m_s)) \
                 or s.airspeed_m_s < 0.5 * self.plan.aircraft.airspeed_min_m_s:
             return  # on the ground, or no airspeed: nothing to learn
-        tas = s.airspeed_m_s * (eas2tas(s.alt_amsl_m) if math.isfinite(s.alt_amsl_m) else 1.0)
+        tas = s.true_airspeed_m_s()
         self.still_air_m_s = max(DEADBAND_M_S, STILL_FRACTION * tas)
         weight = 1.0 if self._seen_t is None else 1.0 - math.exp(
             -max(0.0, s.t_monotonic - self._seen_t) * self.speedup / TAILWIND_TAU_S)

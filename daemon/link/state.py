@@ -93,6 +93,11 @@ class VehicleState:
     def ready(self) -> bool:
         return self.position_valid and self.home is not None
 
+    def true_airspeed_m_s(self) -> float:
+        """The airspeed through the air: ArduPlane reports the equivalent one, scaled here for the height flown
+        (ISA). NaN without an airspeed reading."""
+        return self.airspeed_m_s * (eas2tas(self.alt_amsl_m) if math.isfinite(self.alt_amsl_m) else 1.0)
+
     def turn_speed_m_s(self) -> float:
         """The speed a turn away from what lies ahead is sized for: the faster of groundspeed and true airspeed
         (ISA at the height flown). A tailwind closes on the obstacle faster; a crosswind, a headwind or a gust
@@ -101,8 +106,7 @@ class VehicleState:
             return math.nan
         if not math.isfinite(self.airspeed_m_s):
             return self.groundspeed_m_s
-        tas = self.airspeed_m_s * (eas2tas(self.alt_amsl_m) if math.isfinite(self.alt_amsl_m) else 1.0)
-        return max(self.groundspeed_m_s, tas)
+        return max(self.groundspeed_m_s, self.true_airspeed_m_s())
 
     def wind_en(self, tas_ratio: float = 1.0) -> tuple[float, float] | None:
         """The wind (m/s toward east, north) this snapshot implies: the ground velocity less the air's, the true

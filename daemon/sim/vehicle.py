@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from pathguard import flight_model as flight
-from pathguard.ardupilot import PlaneMode
+from pathguard.ardupilot import TKOFF_THROTTLE_RANGE, PlaneMode
 from pathguard.flight_model import AircraftState, Demand, Limits, Wind
 from pathguard.geodesy import LocalFrame
 from pathguard.sim.mission import (
@@ -315,8 +315,8 @@ class Vehicle:
         airspeed asked (AIRSPEED_CRUISE or DO_CHANGE_SPEED's) within the throttle range, not at full throttle
         (``Plane::takeoff_calc_throttle``)."""
         p = self.params
-        return bool(int(p["TKOFF_OPTIONS"]) & 1) and p["ARSPD_USE"] > 0 and not self.state.on_ground \
-            and self.state.u_m >= p["TKOFF_LVL_ALT"]
+        return bool(int(p["TKOFF_OPTIONS"]) & TKOFF_THROTTLE_RANGE) and p["ARSPD_USE"] > 0 \
+            and not self.state.on_ground and self.state.u_m >= p["TKOFF_LVL_ALT"]
 
     def _sticks(self, now_wall: float) -> Sticks:
         p = self.params
