@@ -224,6 +224,12 @@ class PlannerConfig:
         "metres the flight search counts for each TP its flight takes outside the acceptance radius (ArduPlane's "
         "'Passed waypoint'): 0 prices the length alone; about a loop's length (2 pi times the turn radius) makes "
         "it fly within the radius of a TP wherever a loop or less buys that", min=0.0, max=100000.0))
+    accept_max_m: float = field(default=30.0, metadata=meta(
+        "widest NAV_WAYPOINT acceptance radius the flight search may give the tour's TP waypoints before "
+        "takeoff ([mission] acceptance_radius_m up to this, with passed_cost_m 0): ArduPlane turns for the next "
+        "TP once inside it, so a fast aircraft turns early on arcs instead of swinging wide past its TPs; "
+        "taken only where the predicted flight is shorter and leaves no more TPs outside acceptance_radius_m "
+        "of its track; at most acceptance_radius_m: always that", min=0.0, max=255.0))
 
 
 @dataclass(frozen=True)

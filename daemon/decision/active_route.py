@@ -24,6 +24,7 @@ class Leg:
     xy: tuple[float, float]
     tp: int | None = None  # index into the mission's TPs for role "tp"
     alt_m: float | None = None
+    accept_m: float | None = None  # its NAV_WAYPOINT acceptance radius; None: [mission] acceptance_radius_m
 
 
 @dataclass(frozen=True)

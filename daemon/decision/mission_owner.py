@@ -49,9 +49,10 @@ class MissionOwner:
     def items(self, legs: list[Leg], *, takeoff: bool) -> list[Any]:
         """The mission items for ``legs`` (takeoff first when asked, the return last)."""
         mission_cfg = replace(self.cfg.mission, takeoff=takeoff)
+        flown = [leg for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
         route = [(leg.xy[0], leg.xy[1], leg.alt_m if leg.alt_m is not None else self.cfg.mission.cruise_alt_m)
-                 for leg in legs if leg.role in ("home", "tp", "temp", "detour")]
-        return build_mission_items(route, mission_cfg, self.vehicle.frame)
+                 for leg in flown]
+        return build_mission_items(route, mission_cfg, self.vehicle.frame, accept_m=[leg.accept_m for leg in flown])
 
     def framed(self, legs: list[Leg], *, takeoff: bool, home_alt_m: float | None = None,
                takeoff_heading_deg: float = math.nan) -> list[Leg]:

@@ -48,14 +48,16 @@ def plan_to_state(plan: RoutePlan | None) -> dict[str, Any] | None:
     return {"epoch": plan.epoch, "source": plan.source,
             # Full precision: a leg rounded to the millimetre can come back a unit of 1e-7 degrees off, and a
             # restart then no longer knows the mission on board for its own (a detour point's, say).
-            "legs": [[leg.role, float(leg.xy[0]), float(leg.xy[1]), leg.tp, leg.alt_m] for leg in plan.legs]}
+            "legs": [[leg.role, float(leg.xy[0]), float(leg.xy[1]), leg.tp, leg.alt_m,
+                      *([] if leg.accept_m is None else [leg.accept_m])] for leg in plan.legs]}
 
 
 def plan_from_state(d: dict[str, Any] | None) -> RoutePlan | None:
     if not d:
         return None
-    legs = tuple(Leg(role, (float(x), float(y)), None if tp is None else int(tp), None if alt is None else float(alt))
-                 for role, x, y, tp, alt in d["legs"])
+    legs = tuple(Leg(role, (float(x), float(y)), None if tp is None else int(tp), None if alt is None else float(alt),
+                     float(accept[0]) if accept and accept[0] is not None else None)
+                 for role, x, y, tp, alt, *accept in d["legs"])
     return RoutePlan(int(d["epoch"]), str(d["source"]), legs)
 
 

@@ -237,35 +237,40 @@ class DecisionTask:
         """Plan the tour from Home in the worker, upload and verify it, and (if asked) fly it."""
         points = np.vstack([np.zeros((1, 2)), self.tps_xy])
         budget = self.cfg.planner.flown_search_s
-        flown = FlownSearch(self.flying, self.cfg.mission.acceptance_radius_m, budget, self.cfg.planner.passed_cost_m) \
-            if self.flying is not None and budget > 0 else None
+        flown = FlownSearch(self.flying, self.cfg.mission.acceptance_radius_m, budget, self.cfg.planner.passed_cost_m,
+                            self.cfg.planner.accept_max_m) if self.flying is not None and budget > 0 else None
         job = PlanJob(epoch=self.epoch, points=[tuple(p) for p in points.tolist()], start=0, end=None, closed=True,
                       obstacles=[], deadline_s=self.cfg.planner.deadline_s,
                       algorithm=self.cfg.planner.algorithm, seed=self.cfg.planner.seed,
                       params=sga_params_from_config(self.cfg.planner), flown=flown)
-        moves = 0
+        moves, accept = 0, None
         try:
             result = await self.worker.plan(job)
             if not result.ok:
                 raise WorkerUnavailable(result.error)
             order, waypoints, index = result.order, np.array(result.waypoints_xy), np.array(result.point_index)
             length_m, source, moves = result.length_m, self.cfg.planner.algorithm, result.flown_moves
+            if result.accept_m is not None and result.accept_m != self.cfg.mission.acceptance_radius_m:
+                accept = float(result.accept_m)
         except WorkerUnavailable as exc:
             # NN is instant: a broken worker must not keep the aircraft on the ground.
             log.warning("initial_plan_fallback", error=str(exc))
             route = plan_route(points, start=0, closed=True, algorithm="nn")
             order, waypoints, index = route.order, route.waypoints_xy, route.point_index
             length_m, source = route.length_m, "nn"
-        if not moves and _reversed_is_file_order(order):
+        if not moves and accept is None and _reversed_is_file_order(order):
             # A closed polyline tour and its reverse are equally long: fly the one that keeps the file's order
             # (not one improved for its flight: flown the other way round, its turns are not the same).
             order, waypoints, index = [order[0], *order[:0:-1]], waypoints[::-1], index[::-1]
         tp_of_point = {i + 1: i for i in range(len(self.tps_xy))}
-        legs = legs_from_route(waypoints[1:-1], index[1:-1], tp_of_point)
+        # The TPs flown at the acceptance radius the flight search chose; every later route at the mission's.
+        legs = [replace(leg, accept_m=accept) if leg.role == "tp" else leg
+                for leg in legs_from_route(waypoints[1:-1], index[1:-1], tp_of_point)]
         plan = RoutePlan(self.epoch, "initial", tuple(self.mission.framed(
             legs, takeoff=self.cfg.mission.takeoff, takeoff_heading_deg=self.vehicle.state.heading_deg)))
         self.events.emit("plan", source="initial", algorithm=source, order=[self.labels[i - 1] for i in order[1:]],
-                         length_m=round(float(length_m), 1), flown_moves=moves)
+                         length_m=round(float(length_m), 1), flown_moves=moves,
+                         accept_m=accept if accept is not None else self.cfg.mission.acceptance_radius_m)
         if not await self.mission.activate(plan, takeoff=self.cfg.mission.takeoff):
             # Nothing verified is in force: no "ready", no AUTO; the service fails and is restarted.
             last = self.events.of_kind("upload")[-1:] or [{}]

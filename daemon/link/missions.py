@@ -71,12 +71,13 @@ def _as_latlon_alt(route: Sequence[Sequence[float]], frame: LocalFrame | None,
 
 
 def build_mission_items(route: Sequence[Sequence[float]], mission_cfg: MissionConfig,
-                        frame: LocalFrame | None = None, *,
-                        home: tuple[float, float] | None = None) -> list[MissionItem]:
+                        frame: LocalFrame | None = None, *, home: tuple[float, float] | None = None,
+                        accept_m: Sequence[float | None] | None = None) -> list[MissionItem]:
     """MissionRaw items for a route: ENU metres (e, n[, up]) in ``frame``, else (lat, lon[, alt_rel_m]).
 
     Altitudes are metres above Home (``mission_cfg.cruise_alt_m`` unless a point carries its own).
     Home is ``frame``'s origin, or ``home`` (needed for the placeholder and a final Home waypoint).
+    ``accept_m``: per route point, its acceptance radius (None: ``mission_cfg.acceptance_radius_m``).
     """
     points = _as_latlon_alt(route, frame, mission_cfg.cruise_alt_m)
     if not points:
@@ -87,7 +88,13 @@ def build_mission_items(route: Sequence[Sequence[float]], mission_cfg: MissionCo
         raise ValueError("return_home = 'waypoint' needs Home (a frame or home=(lat, lon))")
     home_xy = (_deg_e7(home[0]), _deg_e7(home[1])) if home is not None else (
         _deg_e7(points[0][0]), _deg_e7(points[0][1]))
-    radius = float(min(255, max(1, round(mission_cfg.acceptance_radius_m))))
+    if accept_m is not None and len(accept_m) != len(points):
+        raise ValueError(f"accept_m: one radius per route point expected ({len(points)}), found {len(accept_m)}")
+
+    def stored(radius_m: float | None) -> float:
+        return float(min(255, max(1, round(mission_cfg.acceptance_radius_m if radius_m is None else radius_m))))
+
+    radius = stored(None)
 
     def item(command: int, frame_id: int, x: int, y: int, z: float, p1: float = 0.0,
              p2: float = 0.0) -> MissionItem:
@@ -97,9 +104,9 @@ def build_mission_items(route: Sequence[Sequence[float]], mission_cfg: MissionCo
     if mission_cfg.takeoff:
         items.append(item(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT, *home_xy,
                           round(mission_cfg.takeoff_alt_m, 2), p1=TAKEOFF_MIN_PITCH_DEG))
-    for lat, lon, alt in points:
+    for k, (lat, lon, alt) in enumerate(points):
         items.append(item(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT, _deg_e7(lat), _deg_e7(lon),
-                          round(alt, 2), p2=radius))
+                          round(alt, 2), p2=stored(accept_m[k]) if accept_m is not None else radius))
     if mission_cfg.return_home == "rtl":
         items.append(item(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_GLOBAL, 0, 0, 0.0))
     else:

@@ -207,14 +207,15 @@ def _first_bad_line(text: str) -> str:
     return "line 1"
 
 
-def write_plan(path: str | Path, mission: Mission, *, return_home: bool = True) -> None:
-    """Write a QGroundControl ``.plan`` visiting the TPs in order (then RTL when ``return_home``)."""
+def write_plan(path: str | Path, mission: Mission, *, return_home: bool = True, accept_m: float = 0.0) -> None:
+    """Write a QGroundControl ``.plan`` visiting the TPs in order (then RTL when ``return_home``), each with the
+    acceptance radius ``accept_m`` (NAV_WAYPOINT param 2; 0: the autopilot's own WP_RADIUS rule)."""
     items: list[dict[str, Any]] = []
     for n, tp in enumerate(mission.tps, start=1):
         items.append({
             "type": "SimpleItem", "autoContinue": True, "command": MAV.MAV_CMD_NAV_WAYPOINT,
             "doJumpId": n, "frame": MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-            "params": [0, 0, 0, None, tp.lat_deg, tp.lon_deg, tp.alt_m],
+            "params": [0, accept_m, 0, None, tp.lat_deg, tp.lon_deg, tp.alt_m],
             "Altitude": tp.alt_m, "AltitudeMode": 1, "AMSLAltAboveTerrain": None,
         })
     if return_home:
@@ -234,17 +235,19 @@ def write_plan(path: str | Path, mission: Mission, *, return_home: bool = True) 
     Path(path).write_text(json.dumps(doc, indent=4) + "\n", encoding="utf-8")
 
 
-def write_waypoints(path: str | Path, mission: Mission, *, return_home: bool = True) -> None:
-    """Write a QGC WPL 110 file (Mission Planner): Home at seq 0, then the TPs in order."""
+def write_waypoints(path: str | Path, mission: Mission, *, return_home: bool = True, accept_m: float = 0.0) -> None:
+    """Write a QGC WPL 110 file (Mission Planner): Home at seq 0, then the TPs in order, each with the
+    acceptance radius ``accept_m`` (as ``write_plan``)."""
     loader = mavwp.MAVWPLoader()
 
-    def item(frame: int, command: int, lat: float, lon: float, alt: float, current: int = 0):
-        return MAV.MAVLink_mission_item_message(0, 0, 0, frame, command, current, 1, 0, 0, 0, 0, lat, lon, alt)
+    def item(frame: int, command: int, lat: float, lon: float, alt: float, current: int = 0, p2: float = 0.0):
+        return MAV.MAVLink_mission_item_message(0, 0, 0, frame, command, current, 1, 0, p2, 0, 0, lat, lon, alt)
 
     home = mission.home
     loader.add(item(MAV.MAV_FRAME_GLOBAL, MAV.MAV_CMD_NAV_WAYPOINT, home.lat_deg, home.lon_deg, home.alt_m, 1))
     for tp in mission.tps:
-        loader.add(item(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_CMD_NAV_WAYPOINT, tp.lat_deg, tp.lon_deg, tp.alt_m))
+        loader.add(item(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_CMD_NAV_WAYPOINT, tp.lat_deg, tp.lon_deg, tp.alt_m,
+                        p2=accept_m))
     if return_home:
         loader.add(item(MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0))
     loader.save(str(path))

@@ -16,17 +16,28 @@ whole tour again (the window's end pose may differ a little) and kept only if th
 The seed is the SGA's Euclidean tour (Eq. 1), flown the way round that flies shorter (the polyline
 is the same both ways, the turns are not): already short, and changed only where turning costs more
 than the polyline saves.
+
+Every price is the worst of three flights: in the air the model expects (ISA) and in air WARM_AIR
+warmer. A search priced by one model finds the tours whose flight is shortest in that model, and
+among them the knife edges where a turn a few percent wider (warmer air, a faster true airspeed)
+misses its capture and loops: on survey100 at 22 m/s a tour searched in ISA alone was flown by
+SITL 6 % over its prediction, one loop at a single corner, and predicted 20 % longer with its
+turns 6 % wider.
+
+Before the search, ``wider_acceptance`` picks the acceptance radius for the tour's TP waypoints.
+ArduPlane turns for the next waypoint once inside it: at 15 m a fast aircraft turns late and swings
+20-50 m past most TPs anyway; at twice that it turns on arcs that pass as close, and flies less.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, predict_flown
+from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, closest_approach_m, predict_flown
 from pathguard.planning.problem import distance_matrix
 
 WINDOW = 2  # legs flown past a change before its price is read
@@ -37,6 +48,10 @@ GAIN_M = 0.5  # less is noise of the time step
 # A point whose two legs the flight stretches less than this over the polyline is left where it is:
 # the SGA's polyline is already short, so what a move can win back is what the turns waste.
 WASTE_M = 10.0
+# True airspeeds, over ISA's, that a tour's price is the worst of: SITL's air (17 K over ISA) is ~3 % faster,
+# a hot day's more, and a turn flown a little wider than the model's must not cost a loop either.
+WARM_AIR = (1.04, 1.08)
+ACCEPT_STEPS = (1.0, 1.5, 2.0, 3.0)  # acceptance radii tried for the TP waypoints, times the mission's
 
 
 @dataclass(frozen=True)
@@ -48,6 +63,7 @@ class FlownSearch:
     accept_m: float
     budget_s: float
     passed_cost_m: float = 0.0  # added per TP flown past beyond its acceptance radius
+    accept_max_m: float = 0.0  # the widest acceptance radius the TP waypoints may get (``wider_acceptance``)
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +74,7 @@ class FlownOrder:
     seed_cost_m: float  # the path as given, flown
     moves: int  # moves kept
     flights: int  # stretches flown to price moves
+    accept_m: float = 0.0  # the acceptance radius the TP waypoints are flown with
 
 
 class _Search:
@@ -68,9 +85,10 @@ class _Search:
         self.accept = accept_m
         self.passed_cost = passed_cost_m
         self.dt = dt_s
+        self.warm = [replace(model, tas_ratio=model.tas_ratio * k) for k in WARM_AIR]
         self.path = list(path)
         self.flight = self.fly(self.path)
-        self.cost = self.cost_of(self.flight)
+        self.cost = self.price(self.path, self.flight)
         self.flights = 0
         self.moves = 0
         self._windows: dict[tuple[int, int], float] = {}  # the current path's window costs
@@ -82,6 +100,11 @@ class _Search:
         if not np.isfinite(p.taken_m[-1]):
             return math.inf
         return p.length_m + self.passed_cost * p.passed
+
+    def price(self, path: list[int], flight: FlownPrediction) -> float:
+        """``path`` (flown as ``flight`` in the model's air) priced at the worst of that and warmer air."""
+        return max(self.cost_of(flight), *(self.cost_of(predict_flown(self.xy[path], self.accept, m, dt_s=self.dt))
+                                           for m in self.warm))
 
     def window_gain(self, new: list[int], lo: int, hi: int) -> float:
         """What the change of ``new[lo..hi]`` gains, flown from the point before it to WINDOW points past."""
@@ -96,10 +119,11 @@ class _Search:
         pose = self.flight.taken_pose[s]
         if not np.isfinite(pose).all():
             return math.inf
-        got = predict_flown(self.xy[path[s:e + 1]], self.accept, self.model, dt_s=max(self.dt, WINDOW_DT_S),
-                            start_heading_rad=float(pose[2]), start_xy=(float(pose[0]), float(pose[1])))
         self.flights += 1
-        return self.cost_of(got)
+        return max(self.cost_of(predict_flown(self.xy[path[s:e + 1]], self.accept, model,
+                                              dt_s=max(self.dt, WINDOW_DT_S), start_heading_rad=float(pose[2]),
+                                              start_xy=(float(pose[0]), float(pose[1]))))
+                   for model in (self.model, *self.warm))
 
     def try_move(self, new: list[int], lo: int, hi: int) -> bool:
         if hi - lo > MAX_REVERSAL or self.window_gain(new, lo, hi) <= GAIN_M:
@@ -109,7 +133,7 @@ class _Search:
     def try_whole(self, new: list[int]) -> bool:
         """Keep ``new`` if its whole flight costs less."""
         flight = self.fly(new)
-        cost = self.cost_of(flight)
+        cost = self.price(new, flight) if self.cost_of(flight) < self.cost - GAIN_M else math.inf
         if cost >= self.cost - GAIN_M:
             return False
         self.path, self.flight, self.cost = new, flight, cost
@@ -119,15 +143,45 @@ class _Search:
 
     def wasted_first(self) -> list[int]:
         """The inner points, those whose legs the flight stretches most over the polyline first."""
-        p, f = self.path, self.flight
-        flown = np.diff(f.taken_m)
-        straight = np.hypot(*np.diff(self.xy[p], axis=0).T)
-        waste = np.nan_to_num(flown - straight, nan=np.inf)  # (legs,)
-        around = waste[:-1] + waste[1:]  # the legs into and out of each inner point
-        return [p[k + 1] for k in np.argsort(-around, kind="stable") if around[k] > WASTE_M]
+        around = wasted_m(self.xy[self.path], self.flight)
+        return [self.path[k + 1] for k in np.argsort(-around, kind="stable") if around[k] > WASTE_M]
 
     def candidates(self, v: int, w: int) -> list[tuple[list[int], int, int]]:
         return neighbour_moves(self.path, v, w)
+
+
+def wasted_m(waypoints_xy: np.ndarray, flight: FlownPrediction) -> np.ndarray:
+    """(n - 2,) per inner waypoint, what the flight of its legs in and out stretches over their polyline."""
+    straight = np.hypot(*np.diff(waypoints_xy, axis=0).T)
+    waste = np.nan_to_num(np.diff(flight.taken_m) - straight, nan=np.inf)  # (legs,)
+    return waste[:-1] + waste[1:]
+
+
+def wider_acceptance(xy: np.ndarray, path: Sequence[int], model: FlyingModel, visit_m: float,
+                     widest_m: float, dt_s: float = DT_S) -> float:
+    """The acceptance radius for the waypoints of ``path`` (either way round): of ``visit_m`` times
+    ACCEPT_STEPS up to ``widest_m``, the one whose flight is shortest while leaving no more of its points
+    outside ``visit_m`` of the track than the best flight at ``visit_m`` does. ``visit_m`` itself for a
+    tour flown as drawn (no point's legs stretched WASTE_M over the polyline): it gains nothing there,
+    and a wider radius would only cut its corners."""
+    xy = np.asarray(xy, dtype=float)
+    radii = sorted({min(widest_m, visit_m * k) for k in ACCEPT_STEPS if visit_m * k <= max(widest_m, visit_m)})
+    if len(radii) < 2 or len(path) < 4:
+        return visit_m
+    ways = [list(path), list(path)[::-1]] if path[0] == path[-1] else [list(path)]
+    flights = {}
+    for radius in radii:
+        for k, way in enumerate(ways):
+            f = predict_flown(xy[way], radius, model, dt_s=dt_s, track_every_s=dt_s)
+            if np.isfinite(f.taken_m[-1]):
+                outside = int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > visit_m))
+                flights[radius, k] = (f, outside)
+    at_visit = {k: flights[visit_m, k] for k in range(len(ways)) if (visit_m, k) in flights}
+    if not at_visit or all((wasted_m(xy[ways[k]], f) <= WASTE_M).all() for k, (f, _) in at_visit.items()):
+        return visit_m
+    allowed = min(outside for _, outside in at_visit.values())
+    ok = [(f.length_m, radius) for (radius, _), (f, outside) in flights.items() if outside <= allowed]
+    return min(ok)[1]
 
 
 def neighbour_moves(p: list[int], v: int, w: int) -> list[tuple[list[int], int, int]]:
@@ -178,4 +232,4 @@ def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: 
                     break
         if search.moves == kept or should_stop():
             break
-    return FlownOrder(search.path, search.flight, search.cost, seed_cost, search.moves, search.flights)
+    return FlownOrder(search.path, search.flight, search.cost, seed_cost, search.moves, search.flights, accept_m)

@@ -14,7 +14,7 @@ import numpy as np
 
 from pathguard.logs import get_logger
 from pathguard.planning.construct import nn_order, random_order
-from pathguard.planning.flown_order import FlownSearch, refine_flown
+from pathguard.planning.flown_order import FlownSearch, refine_flown, wider_acceptance
 from pathguard.planning.obstacles import DetourGraph, Obstacle, as_obstacles
 from pathguard.planning.problem import check_index, distance_matrix, make_problem, validate_points
 from pathguard.planning.sga import PRESETS, SgaParams, deadline_stop, run_sga
@@ -41,6 +41,7 @@ class PlannedRoute:
     # ``flown`` given: the SGA's tour before the flown search, and the moves that search kept
     polyline_order: list[int] | None = None
     flown_moves: int = 0
+    accept_m: float | None = None  # ``flown`` given: the acceptance radius its TP waypoints are flown with
 
 
 def _stop_callable(cancel: Cancel | None) -> Callable[[], bool] | None:
@@ -99,7 +100,8 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
     the deadline does not cut the search short.
     ``flown`` (SGA, no obstacles, a closed tour or a path with its end): the SGA's tour is then
     improved for ``flown.budget_s`` more for the flight ``flown.model`` makes of it
-    (``planning.flown_order``); ``length_m`` stays the polyline's.
+    (``planning.flown_order``), its TP waypoints at the acceptance radius ``accept_m`` chosen up to
+    ``flown.accept_max_m`` (``flown_order.wider_acceptance``); ``length_m`` stays the polyline's.
     """
     t0 = time.perf_counter()
     if algorithm not in ALGORITHMS:
@@ -125,11 +127,11 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
         seed_length = _open_cost(problem, result.seed_cost)
         initial_length = _open_cost(problem, result.initial_cost)
         generations = result.generations
-    polyline_order, moves = None, 0
+    polyline_order, moves, accept = None, 0, None
     if flown is not None and algorithm == "sga" and graph is None and flown.budget_s > 0 \
             and (closed or end is not None):
         polyline_order = order
-        order, moves = _fly_search(xy, order, closed, flown, stop_cancel)
+        order, moves, accept = _fly_search(xy, order, closed, flown, stop_cancel)
     waypoints, index = _waypoints(xy, order, closed, graph)
     length = _length(cost, order, closed)
     ms = (time.perf_counter() - t0) * 1e3
@@ -138,7 +140,7 @@ def plan_route(points: object, *, start: int = 0, end: int | None = None, closed
                                  length_m=round(length, 2), ms=round(ms, 3),
                                  obstacles=0 if graph is None else len(graph.obstacles))
     return PlannedRoute(order, waypoints, index, length, ms, algorithm, seed_length, initial_length, generations,
-                        polyline_order, moves)
+                        polyline_order, moves, accept)
 
 
 def _given_order(n: int, start: int, end: int | None) -> list[int]:
@@ -148,11 +150,14 @@ def _given_order(n: int, start: int, end: int | None) -> list[int]:
 
 
 def _fly_search(xy: np.ndarray, order: list[int], closed: bool, flown: FlownSearch,
-                cancel: Callable[[], bool] | None) -> tuple[list[int], int]:
+                cancel: Callable[[], bool] | None) -> tuple[list[int], int, float]:
     stop = deadline_stop(flown.budget_s, cancel)
     path = [*order, order[0]] if closed else list(order)
-    got = refine_flown(xy, path, flown.model, flown.accept_m, passed_cost_m=flown.passed_cost_m, should_stop=stop)
-    return (got.path[:-1] if closed else got.path), got.moves
+    accept = flown.accept_m
+    if flown.accept_max_m > flown.accept_m and not flown.passed_cost_m:  # a price on passing keeps the radius
+        accept = wider_acceptance(xy, path, flown.model, flown.accept_m, flown.accept_max_m)
+    got = refine_flown(xy, path, flown.model, accept, passed_cost_m=flown.passed_cost_m, should_stop=stop)
+    return (got.path[:-1] if closed else got.path), got.moves, accept
 
 
 def _open_cost(problem, tour_cost: float) -> float:

@@ -62,6 +62,7 @@ class PlanResult:
     ms: float = 0.0
     error: str = ""
     flown_moves: int = 0  # moves the flown search kept (``PlanJob.flown``)
+    accept_m: float | None = None  # the acceptance radius the flown search flies the TP waypoints with
     guides: int = 0  # guide points the flight check added (``PlanJob.check``)
     flown_clearance_m: float | None = None  # the checked flight's least margin outside every keep-out
     conflict: bool = False  # the checked flight still enters a keep-out
@@ -114,6 +115,7 @@ def _worker_main(conn, newest_epoch) -> None:
                                 [tuple(map(float, p)) for p in xy], list(map(int, index)),
                                 float(np.hypot(*np.diff(xy, axis=0).T).sum()) if checked else float(route.length_m),
                                 (time.perf_counter() - t0) * 1000.0, flown_moves=route.flown_moves,
+                                accept_m=route.accept_m,
                                 guides=checked.guides if checked else 0,
                                 flown_clearance_m=round(float(checked.clearance_m), 2) if checked else None,
                                 conflict=bool(checked.conflict) if checked else False)

@@ -526,7 +526,9 @@ class SimFlight:
         tp_rows = [k for k, i in enumerate(rows) if plan.legs[i].role == "tp"]
         xy = np.array([plan.legs[i].xy for i in rows], dtype=float)
         model = d.flying  # what the planner priced the tour with: the autopilot's aircraft at the governed speed
-        prediction = predict_flown(xy, self.daemon.cfg.mission.acceptance_radius_m, model)  # the scenario's, as flown
+        radius = self.daemon.cfg.mission.acceptance_radius_m  # the scenario's, as flown, unless the plan chose one
+        accept = np.array([radius if plan.legs[i].accept_m is None else plan.legs[i].accept_m for i in rows])
+        prediction = predict_flown(xy, accept, model)
         reached = events.of_kind("tp_reached")
         t0, t1 = reached[0]["sim_t_s"], reached[-1]["sim_t_s"]
         samples = np.array([(t, e, n) for t, e, n, *_ in self.samples]).reshape(-1, 3)

@@ -63,6 +63,25 @@ class SimHarness:
     def write_report(self, out_dir: str | Path | None = None) -> dict[str, Any]:
         return self.flight.write_report(out_dir)
 
+    def polyline_tour_flights(self, seed: int = 1) -> list[tuple[float, int]]:
+        """The SGA's polyline tour (Eq. 1) of this flight's TPs, either way round, flown by the planner's
+        prediction at the mission's acceptance radius: the metres from its first TP taken to its last, and the
+        TPs its track leaves outside that radius. What a tour planned for its flight is to beat."""
+        import numpy as np
+
+        from pathguard.planning import plan_route
+        from pathguard.planning.flown import closest_approach_m, predict_flown, predicted_m
+
+        d, radius = self.daemon.decision, self.daemon.cfg.mission.acceptance_radius_m
+        xy = np.vstack([np.zeros((1, 2)), d.tps_xy])
+        order = plan_route(xy, algorithm="sga", seed=seed).order
+        flights = []
+        for way in (order[1:], order[:0:-1]):
+            f = predict_flown(np.vstack([xy[[0, *way]], np.zeros((1, 2))]), radius, d.flying, track_every_s=0.1)
+            flights.append((predicted_m(f, 1, len(way)),
+                            int(np.count_nonzero(closest_approach_m(f.track_xy, d.tps_xy) > radius))))
+        return flights
+
 
 async def fly_honestly(scenario: str | Path | Scenario, out_dir: str | Path, *, speedup: float = 25.0,
                        timeout_s: float = 120.0, config: Config | None = None, slowest: float = SLOWEST_SPEEDUP,

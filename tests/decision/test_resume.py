@@ -47,11 +47,16 @@ def test_a_persisted_plan_comes_back_as_it_was_uploaded():
     rng = np.random.default_rng(5)
     legs = tuple(Leg(role, (float(x), float(y)), tp) for (x, y), role, tp in zip(
         rng.uniform(-400.0, 400.0, (40, 2)), ["detour", "temp", "tp"] * 14, [None, None, 0] * 14, strict=False))
+    legs = (*legs, Leg("tp", (12.5, -7.25), 1, None, 30.0))  # a TP at the flight search's own radius
     plan = RoutePlan(3, "nn", legs)
     back = plan_from_state(json.loads(json.dumps(plan_to_state(plan))))
     assert back == plan
+    # a state written before legs had their own radius still loads, at the mission's
+    old = plan_to_state(RoutePlan(3, "nn", legs[:-1]))
+    assert all(len(leg) == 5 for leg in old["legs"]) and plan_from_state(old) == RoutePlan(3, "nn", legs[:-1])
     frame = LocalFrame(-35.363261, 149.165230, 584.0)
     def items(plan_legs):
-        return build_mission_items([leg.xy for leg in plan_legs], MissionConfig(), frame=frame)
+        return build_mission_items([leg.xy for leg in plan_legs], MissionConfig(), frame=frame,
+                                   accept_m=[leg.accept_m for leg in plan_legs])
 
     assert not compare_missions(items(legs), items(back.legs))

@@ -54,6 +54,16 @@ def test_acceptance_radius_is_stored_as_arduplane_keeps_it() -> None:
     assert 255.0 == items[2].param2
 
 
+def test_a_waypoint_of_its_own_radius_carries_it_and_the_rest_the_missions() -> None:
+    """The flight search's wider acceptance radius goes on the TP waypoints it was chosen for; Home passes,
+    detours and the final Home waypoint keep the mission's."""
+    cfg = MissionConfig(return_home="waypoint", acceptance_radius_m=15.0)
+    items = build_mission_items([(0.0, 0.0), (100.0, 0.0), (0.0, 100.0)], cfg, FRAME, accept_m=[None, 30.0, 29.6])
+    assert [15.0, 30.0, 30.0, 15.0] == [it.param2 for it in items[2:]]
+    with pytest.raises(ValueError, match="one radius per route point"):
+        build_mission_items([(0.0, 0.0), (100.0, 0.0)], cfg, FRAME, accept_m=[30.0])
+
+
 def test_waypoint_home_needs_a_home() -> None:
     """A final Home waypoint without a frame or home is a clear error."""
     with pytest.raises(ValueError, match="needs Home"):

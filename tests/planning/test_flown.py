@@ -153,6 +153,15 @@ def test_plan_json_predicts_the_flight_of_each_algorithm(repo, tmp_path, capsys)
         before = sga["polyline_tour"]
         assert sga["flown_moves"] >= 0 and before["predicted_flown_m"] >= sga["predicted_flown_m"]
         assert sorted(before["order"]) == sorted(sga["order"])
+        # the mission files carry the acceptance radius the flight was predicted at
+        assert sga["accept_m"] >= out["aircraft"]["acceptance_radius_m"]
+        assert 0 <= sga["predicted_outside_acceptance"] <= out["tps"]
+    for name, out in results.items():
+        doc = json.loads((tmp_path / name / "mission.plan").read_text())
+        radius = out["algorithms"]["sga"]["accept_m"]
+        assert {radius} == {item["params"][1] for item in doc["mission"]["items"][:-1]}
+        rows = [line.split("\t") for line in (tmp_path / name / "mission.waypoints").read_text().splitlines()[2:-1]]
+        assert {radius} == {float(row[5]) for row in rows}
     paper, fast_sga = results["paper"]["algorithms"]["sga"], results["fast"]["algorithms"]["sga"]
     assert paper["order"] == fast_sga["order"]
     assert fast_sga["predicted_flown_m"] > paper["predicted_flown_m"]

@@ -3,13 +3,15 @@ takes without coming inside their acceptance radius ("Passed waypoint", not "Rea
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from pathguard.missions.files import load_mission
 from pathguard.planning import FlownSearch, plan_route
 from pathguard.planning.flown import FlyingModel, closest_approach_m, predict_flown
-from pathguard.planning.flown_order import refine_flown
+from pathguard.planning.flown_order import WARM_AIR, refine_flown, wider_acceptance
 
 ACCEPT_M = 15.0
 SITL_PLANE = FlyingModel(22.0, 65.0, 15.0, 0.75)  # ArduPlane SITL's plane.parm: L1 turns of ~35 m
@@ -35,6 +37,13 @@ def test_closest_approach_is_the_distance_to_the_track_polyline():
     assert got.tolist() == pytest.approx([10.0, 30.0, 5.0])
 
 
+def _priced(xy: np.ndarray, path: list[int], model: FlyingModel, passed_cost_m: float = 0.0) -> float:
+    """The flight's price: the worst of the model's air and the warmer airs."""
+    flights = [predict_flown(xy[path], ACCEPT_M, replace(model, tas_ratio=model.tas_ratio * k))
+               for k in (1.0, *WARM_AIR)]
+    return max(f.length_m + passed_cost_m * f.passed for f in flights)
+
+
 def _dense(n: int, seed: int) -> np.ndarray:
     """Home and ``n`` points ~50-80 m apart: where a 22 m/s wing cannot follow the polyline."""
     rng = np.random.default_rng(seed)
@@ -52,7 +61,9 @@ def test_the_tour_improved_for_its_flight_flies_shorter_and_keeps_every_point(se
     after = predict_flown(xy[got.path], ACCEPT_M, SITL_PLANE)
     assert got.moves > 0 and got.cost_m < got.seed_cost_m
     assert after.length_m < before.length_m  # flown at the predictor's own step, as `pathguard plan` reports it
-    assert after.length_m == pytest.approx(got.cost_m)
+    # priced at the worst of three airs: never less than the flight in the model's own
+    assert got.prediction.length_m == pytest.approx(after.length_m) and got.cost_m >= after.length_m
+    assert got.cost_m == pytest.approx(_priced(xy, got.path, SITL_PLANE))
 
 
 def test_a_tour_the_aircraft_flies_as_drawn_is_left_as_it_is():
@@ -90,4 +101,49 @@ def test_a_price_on_passed_tps_makes_the_search_fly_within_their_radius():
     overflying = refine_flown(xy, path, SITL_PLANE, ACCEPT_M, passed_cost_m=loop_m)
     assert overflying.prediction.passed < length_only.prediction.passed
     assert overflying.prediction.length_m > length_only.prediction.length_m
-    assert overflying.cost_m == pytest.approx(overflying.prediction.length_m + loop_m * overflying.prediction.passed)
+    assert overflying.cost_m == pytest.approx(_priced(xy, overflying.path, SITL_PLANE, loop_m))
+
+
+def _both_ways(xy: np.ndarray, path: list[int], accept_m: float) -> list[tuple[float, int]]:
+    """The closed tour's two flights at ``accept_m``: each one's length and the TPs its track leaves outside
+    ACCEPT_M."""
+    out = []
+    for way in (path, path[::-1]):
+        f = predict_flown(xy[way], accept_m, SITL_PLANE, track_every_s=0.1)
+        out.append((f.length_m, int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > ACCEPT_M))))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_fast_aircraft_gets_a_wider_acceptance_that_flies_less_and_leaves_no_more_tps_far_off(seed):
+    """At 22 m/s with TPs 50-80 m apart, a 15 m acceptance radius makes ArduPlane turn late and swing wide past
+    most TPs anyway; a wider one turns it on arcs inside the corners: the flight is shorter, and its track
+    leaves no more TPs outside 15 m than the best flight at 15 m does."""
+    xy = _dense(24, seed)
+    route = plan_route(xy, algorithm="sga", seed=seed)
+    path = [*route.order, route.order[0]]
+    chosen = wider_acceptance(xy, path, SITL_PLANE, ACCEPT_M, 30.0)
+    assert ACCEPT_M < chosen <= 30.0
+    at_visit = _both_ways(xy, path, ACCEPT_M)
+    allowed = min(outside for _, outside in at_visit)
+    wider = [length for length, outside in _both_ways(xy, path, chosen) if outside <= allowed]
+    assert wider and min(wider) < min(length for length, _ in at_visit)
+    # never wider than allowed, and no wider where nothing wider is allowed
+    assert wider_acceptance(xy, path, SITL_PLANE, ACCEPT_M, 20.0) <= 20.0
+    assert wider_acceptance(xy, path, SITL_PLANE, ACCEPT_M, ACCEPT_M) == ACCEPT_M
+    # plan_route flies its search at the radius chosen, and a price on passed TPs keeps the mission's
+    planned = plan_route(xy, algorithm="sga", seed=seed, flown=FlownSearch(SITL_PLANE, ACCEPT_M, 30.0, 0.0, 30.0))
+    assert planned.accept_m == chosen
+    priced = plan_route(xy, algorithm="sga", seed=seed, flown=FlownSearch(SITL_PLANE, ACCEPT_M, 5.0, 200.0, 30.0))
+    assert priced.accept_m == ACCEPT_M
+
+
+def test_a_tour_flown_as_drawn_keeps_the_missions_acceptance_radius():
+    """figure6 at the paper's 10 m/s flies every leg within a few metres of the polyline: a wider radius would
+    only cut its corners, so the mission's stays."""
+    xy = load_mission("config/missions/figure6.plan").points_xy()
+    model = FlyingModel(10.0, 45.0, 15.0, 0.75)
+    route = plan_route(xy, algorithm="sga", seed=1)
+    assert wider_acceptance(xy, [*route.order, route.order[0]], model, ACCEPT_M, 45.0) == ACCEPT_M
+    assert plan_route(xy, algorithm="sga", seed=1, flown=FlownSearch(model, ACCEPT_M, 5.0, 0.0, 45.0)).accept_m \
+        == ACCEPT_M

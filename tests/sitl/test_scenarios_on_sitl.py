@@ -13,7 +13,6 @@ import math
 import time
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 from pathguard.configuration import Config
@@ -149,32 +148,20 @@ async def test_towers_on_a_surveys_long_legs_and_near_home_are_passed_by_ardupla
     assert summary["min_clearance_m"] >= least_m, summary
 
 
-async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path):
+async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(sitl_binary, tmp_path,
+                                                                             tour_planned_for_its_flight):
     """survey100 with SITL's own plane (22 m/s, L1 turns of ~35 m): the tour planned before takeoff is moved
-    where ArduPlane's flight of the SGA's polyline tour would loop, and SITL flies it shorter than that
-    polyline tour is predicted to fly (SITL flies the polyline tour 1.5 % under its prediction), within 5 % of
-    what the planner predicted for it (measured: +1.7 %), every TP taken once."""
-    from pathguard.planning import plan_route
-    from pathguard.planning.flown import predict_flown, predicted_m
-
-    # The search before takeoff runs until no move is kept (13 s and 14 moves on the development machine; the
-    # default 10 s stopped it at 12): cut short by a machine's load, a tour is predicted less well (1 s, 3-4
-    # moves: SITL flew it 5.4-5.6 % over; 10 s on a loaded CI machine: 5.8 %).
+    where ArduPlane's flight of the SGA's polyline tour would loop, its TPs get the wider acceptance radius
+    that turns the aircraft on arcs instead of swinging wide past them, and SITL flies it at least 20 % shorter
+    than it flew the polyline tour (11355 m from the first TP to the last; measured: 8780 m), within 5 % of
+    the planner's prediction (measured: -0.4 %), every TP taken once and no more of them left outside 15 m
+    of the track than the polyline tour's prediction leaves (measured: 53 against 62-63)."""
+    # The search before takeoff runs until no move is kept (38 s and 14 moves on the development machine),
+    # so a machine's load does not decide how far it gets.
     config = Config()
     config = replace(config, planner=replace(config.planner, flown_search_s=120.0))
-    summary, h, _texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
-    assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
-    assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
-    assert h.of_kind("plan")[0]["flown_moves"] > 0
-    predicted = summary["predicted"]
-    assert abs(predicted["difference_pct"]) <= 5.0, predicted
-    # The SGA's polyline tour (either way round), flown by the same prediction from its first TP to its last.
-    tps = h.daemon.decision.tps_xy
-    xy = np.vstack([np.zeros((1, 2)), tps])
-    order = plan_route(xy, algorithm="sga", seed=1).order
-    model = h.daemon.decision.flying  # what the planner priced the tour with
-    polyline = []
-    for way in (order[1:], order[:0:-1]):
-        route = np.vstack([np.zeros((1, 2)), xy[way], np.zeros((1, 2))])
-        polyline.append(predicted_m(predict_flown(route, 15.0, model), 1, len(way)))
-    assert predicted["flown_first_to_last_tp_m"] < min(polyline)
+    summary, h, texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
+    tour_planned_for_its_flight(summary, h)
+    reached = sum(t.startswith("Reached waypoint") for t in texts)
+    assert reached > sum(t.startswith("Passed waypoint") for t in texts), texts  # measured: 73 and 29
+
