@@ -9,8 +9,10 @@ optional ``[bench]`` extra is installed.
 The fixed-wing section flies each tour through ArduPlane's guidance (``planning.flown``: L1, bank
 limit, acceptance radius and finish line) at several airspeeds and reports the predicted flown
 length against the Euclidean one: what the tour costs an aircraft that cannot turn on the spot;
-then the same tour improved for that flight (``planning.flown_order``, ``FLOWN_BUDGET_S`` each) and
-flown again, with the TPs each flight passes outside the acceptance radius. Beside them the Dubins
+then the same tour improved for that flight as the daemon does before takeoff (``planning.flown_order``,
+``FLOWN_BUDGET_S`` each; its TPs at the acceptance radius ``wider_acceptance`` picks up to ACCEPT_MAX_M,
+``flown_search_accept_m``) and flown again, with the TPs each flight passes outside its waypoints'
+acceptance radius (``passed``) and those its track leaves outside ACCEPT_M (``outside``). Beside them the Dubins
 TSP anchor (``planning.dubins``: the same tour improved for paths of the turn radius, headings chosen
 from eight per point): its Dubins length, and the flight ArduPlane's guidance makes of that order.
 """
@@ -29,8 +31,8 @@ import numpy as np
 from pathguard.commands import common
 from pathguard.planning import nearest_neighbour, plan_route
 from pathguard.planning.dubins import improve_order
-from pathguard.planning.flown import FlyingModel, predict_flown
-from pathguard.planning.flown_order import refine_flown
+from pathguard.planning.flown import FlownPrediction, FlyingModel, closest_approach_m, predict_flown
+from pathguard.planning.flown_order import refine_flown, wider_acceptance
 from pathguard.planning.problem import distance_matrix
 from pathguard.planning.sga import deadline_stop
 
@@ -38,6 +40,7 @@ HELP = "route optimizer: length and time of random, NN, SGA (paper, default), OR
 SIDE_M = 1000.0
 NN_REPEATS = 50  # NN is timed as the median of this many calls (it runs in well under a millisecond)
 ACCEPT_M = 15.0  # the acceptance radius the fixed-wing section flies (WP_RADIUS of the shipped scenarios)
+ACCEPT_MAX_M = 30.0  # the widest the flown search may give the TPs ([planner] accept_max_m's default)
 FIXED_WING = (("uniform", 100, 3), ("grid", 100, 2))  # layout, n, seeds
 FIXED_WING_QUICK = (("uniform", 25, 1),)
 FLOWN_BUDGET_S, FLOWN_BUDGET_QUICK_S = 10.0, 1.0  # the flown search's wall time per tour
@@ -216,6 +219,10 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
     """The SGA tour (Euclidean objective) of each instance flown at each airspeed, then improved for that
     flight for ``budget_s`` and flown again: medians over seeds of the Euclidean and the predicted flown
     lengths, the TPs passed outside the acceptance radius, the planning, search and prediction times."""
+    def outside(flight: FlownPrediction, xy: np.ndarray) -> int:
+        return int(np.count_nonzero(closest_approach_m(flight.track_xy, xy[1:]) > ACCEPT_M))
+
+    fine = {"track_every_s": 0.2}
     out = []
     for layout, n, seeds in cases:
         # The tour does not depend on the aircraft: planned once per instance, flown at every airspeed.
@@ -228,24 +235,28 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
                 t0 = time.perf_counter()
                 flown = predict_flown(route.waypoints_xy, ACCEPT_M, model)
                 predict_ms = (time.perf_counter() - t0) * 1e3
+                flown = predict_flown(route.waypoints_xy, ACCEPT_M, model, **fine)
                 t0 = time.perf_counter()
-                better = refine_flown(xy, [*route.order, route.order[0]], model, ACCEPT_M,
-                                      should_stop=deadline_stop(budget_s, None))
+                path = [*route.order, route.order[0]]
+                accept = wider_acceptance(xy, path, model, ACCEPT_M, ACCEPT_MAX_M)
+                better = refine_flown(xy, path, model, accept, should_stop=deadline_stop(budget_s, None))
                 search_ms = (time.perf_counter() - t0) * 1e3
-                after = predict_flown(xy[better.path], ACCEPT_M, model)
+                after = predict_flown(xy[better.path], accept, model, **fine)
                 dubins, dubins_m = improve_order(xy, [*route.order, route.order[0]], model.turn_radius_m(),
                                                  budget_s=budget_s)
                 dubins_flown = predict_flown(xy[dubins], ACCEPT_M, model).length_m
-                rows.append((route.length_m, flown.length_m, flown.passed, after.length_m, after.passed, route.ms,
-                             search_ms, predict_ms, dubins_m, dubins_flown))
-            euclid, length, passed, searched, passed_after, plan_ms, search_ms, predict_ms, dubins_m, dubins_flown = (
-                statistics.median(col) for col in zip(*rows, strict=True))
+                rows.append((route.length_m, flown.length_m, flown.passed, outside(flown, xy), after.length_m,
+                             after.passed, outside(after, xy), accept, route.ms, search_ms, predict_ms, dubins_m,
+                             dubins_flown))
+            (euclid, length, passed, outside_before, searched, passed_after, outside_after, accept, plan_ms,
+             search_ms, predict_ms, dubins_m, dubins_flown) = (statistics.median(c) for c in zip(*rows, strict=True))
             out.append({"layout": layout, "n": n, "airspeed_m_s": v, "turn_radius_m": round(model.turn_radius_m(), 1),
                         "tour": "sga_default", "euclidean_m": round(euclid, 1), "flown_m": round(length, 1),
                         "flown_over_euclidean": round(length / euclid, 3), "passed": passed,
-                        "flown_search_m": round(searched, 1),
+                        "outside": outside_before, "flown_search_m": round(searched, 1),
                         "flown_search_gain_pct": round(100.0 * (1.0 - searched / length), 2),
-                        "flown_search_passed": passed_after, "dubins_m": round(dubins_m, 1),
+                        "flown_search_passed": passed_after, "flown_search_outside": outside_after,
+                        "flown_search_accept_m": accept, "dubins_m": round(dubins_m, 1),
                         "dubins_order_flown_m": round(dubins_flown, 1), "plan_ms": round(plan_ms, 1),
                         "flown_search_ms": round(search_ms, 1), "predict_ms": round(predict_ms, 1), "seeds": seeds})
     return out

@@ -258,7 +258,7 @@ class DecisionTask:
             route = plan_route(points, start=0, closed=True, algorithm="nn")
             order, waypoints, index = route.order, route.waypoints_xy, route.point_index
             length_m, source = route.length_m, "nn"
-        if not moves and accept is None and _reversed_is_file_order(order):
+        if not moves and _reversed_is_file_order(order):
             # A closed polyline tour and its reverse are equally long: fly the one that keeps the file's order
             # (not one improved for its flight: flown the other way round, its turns are not the same).
             order, waypoints, index = [order[0], *order[:0:-1]], waypoints[::-1], index[::-1]

@@ -60,6 +60,8 @@ def test_bench_plan_quick(capsys):
     # improved for its flight, the tour never flies longer than the polyline's tour did
     assert row["flown_search_m"] <= row["flown_m"] and row["flown_search_gain_pct"] >= 0.0
     assert 0 <= row["flown_search_passed"] <= row["n"] and 0 <= row["passed"] <= row["n"]
+    # its TPs at a radius no narrower than the mission's, leaving no more of them off the track than the first
+    assert 15.0 <= row["flown_search_accept_m"] <= 30.0 and 0 <= row["flown_search_outside"] <= row["outside"]
     # the Dubins anchor: paths of the turn radius through every point are longer than the polyline, and
     # ArduPlane's guidance flies its order longer than the polyline too
     assert row["euclidean_m"] < min(row["dubins_m"], row["dubins_order_flown_m"])
