@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 
-from pathguard.configuration import Config
 from pathguard.testing import fly_honestly
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
@@ -14,10 +11,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 async def test_a_survey_planned_for_a_fast_wing_is_flown_as_predicted_and_shorter(tmp_path,
                                                                                 tour_planned_for_its_flight):
-    """survey100 at 22 m/s (SITL's plane.parm as the scenario's [vehicle]): the same as on SITL
-    (``tests/sitl/test_scenarios_on_sitl.py``); measured 8907 m from the first TP to the last, +0.0 % of its
-    prediction, 57 TPs outside 15 m of the track (the polyline tour's prediction: 62-63)."""
-    config = Config()
-    config = replace(config, planner=replace(config.planner, flown_search_s=120.0))  # until no move is kept
-    summary, h = await fly_honestly("tours/survey100", tmp_path, speedup=25.0, timeout_s=200.0, config=config)
+    """survey100 at 22 m/s (SITL's plane.parm as the scenario's [vehicle]), with the default config's 10 s of
+    search before takeoff: the same as on SITL (``tests/sitl/test_scenarios_on_sitl.py``); measured 8907 m from
+    the first TP to the last (11 moves), +0.0 % of its prediction, 57 TPs outside 15 m of the track (the polyline
+    tour's prediction: 62-63)."""
+    summary, h = await fly_honestly("tours/survey100", tmp_path, speedup=25.0, timeout_s=200.0)
     tour_planned_for_its_flight(summary, h)

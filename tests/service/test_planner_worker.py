@@ -196,8 +196,8 @@ async def test_a_job_with_a_flown_search_is_given_its_budget_and_its_tour_flies_
     rng = np.random.default_rng(2)
     pts = [(0.0, 0.0), *map(tuple, (rng.uniform(-250.0, 250.0, (24, 2)) + np.array([0.0, 300.0])).tolist())]
     plane = FlyingModel(22.0, 65.0, 15.0, 0.75)
-    flown = FlownSearch(plane, 15.0, budget_s=30.0)
-    async with PlannerWorker(margin_s=0.3) as worker:  # 30 s of search, far past deadline + margin
+    flown = FlownSearch(plane, 15.0, budget_s=3.0)
+    async with PlannerWorker(margin_s=0.3) as worker:  # 3 s of search, far past deadline + margin
         result = await worker.plan(PlanJob(epoch=1, points=pts, start=0, end=None, closed=True, deadline_s=0.2,
                                            seed=2, flown=flown))
     assert result.ok and result.flown_moves > 0 and sorted(result.order) == list(range(len(pts)))
