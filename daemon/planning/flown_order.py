@@ -165,22 +165,26 @@ def wider_acceptance(xy: np.ndarray, path: Sequence[int], model: FlyingModel, vi
     tour flown as drawn (no point's legs stretched WASTE_M over the polyline): it gains nothing there,
     and a wider radius would only cut its corners."""
     xy = np.asarray(xy, dtype=float)
-    radii = sorted({min(widest_m, visit_m * k) for k in ACCEPT_STEPS if visit_m * k <= max(widest_m, visit_m)})
+    radii = sorted({visit_m, *(visit_m * k for k in ACCEPT_STEPS if visit_m * k <= widest_m)})
     if len(radii) < 2 or len(path) < 4:
         return visit_m
     ways = [list(path), list(path)[::-1]] if path[0] == path[-1] else [list(path)]
-    flights = {}
-    for radius in radii:
-        for k, way in enumerate(ways):
+
+    def flights_at(radius: float) -> list[tuple[FlownPrediction, int, list[int]]]:
+        """Each way's flight at ``radius`` and the points its track leaves outside ``visit_m``."""
+        out = []
+        for way in ways:
             f = predict_flown(xy[way], radius, model, dt_s=dt_s, track_every_s=dt_s)
             if np.isfinite(f.taken_m[-1]):
-                outside = int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > visit_m))
-                flights[radius, k] = (f, outside)
-    at_visit = {k: flights[visit_m, k] for k in range(len(ways)) if (visit_m, k) in flights}
-    if not at_visit or all((wasted_m(xy[ways[k]], f) <= WASTE_M).all() for k, (f, _) in at_visit.items()):
+                out.append((f, int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > visit_m)), way))
+        return out
+
+    at_visit = flights_at(visit_m)
+    if not at_visit or all((wasted_m(xy[way], f) <= WASTE_M).all() for f, _, way in at_visit):
         return visit_m
-    allowed = min(outside for _, outside in at_visit.values())
-    ok = [(f.length_m, radius) for (radius, _), (f, outside) in flights.items() if outside <= allowed]
+    allowed = min(outside for _, outside, _ in at_visit)
+    ok = [(f.length_m, radius) for radius in radii
+          for f, outside, _ in (at_visit if radius == visit_m else flights_at(radius)) if outside <= allowed]
     return min(ok)[1]
 
 
