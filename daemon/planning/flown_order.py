@@ -79,7 +79,8 @@ class FlownOrder:
 
 class _Search:
     def __init__(self, xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: float,
-                 passed_cost_m: float, dt_s: float) -> None:
+                 passed_cost_m: float, dt_s: float, should_stop: Callable[[], bool] = lambda: False) -> None:
+        self.should_stop = should_stop
         self.xy = xy
         self.model = model
         self.accept = accept_m
@@ -88,7 +89,7 @@ class _Search:
         self.warm = [replace(model, tas_ratio=model.tas_ratio * k) for k in WARM_AIR]
         self.path = list(path)
         self.flight = self.fly(self.path)
-        self.cost = self.price(self.path, self.flight)
+        self.cost = self.price(self.path, self.flight, stoppable=False)
         self.flights = 0
         self.moves = 0
         self._windows: dict[tuple[int, int], float] = {}  # the current path's window costs
@@ -101,10 +102,15 @@ class _Search:
             return math.inf
         return p.length_m + self.passed_cost * p.passed
 
-    def price(self, path: list[int], flight: FlownPrediction) -> float:
-        """``path`` (flown as ``flight`` in the model's air) priced at the worst of that and warmer air."""
-        return max(self.cost_of(flight), *(self.cost_of(predict_flown(self.xy[path], self.accept, m, dt_s=self.dt))
-                                           for m in self.warm))
+    def price(self, path: list[int], flight: FlownPrediction, stoppable: bool = True) -> float:
+        """``path`` (flown as ``flight`` in the model's air) priced at the worst of that and warmer air; inf
+        once the search is to stop (the budget holds to a flight, not to a move)."""
+        worst = self.cost_of(flight)
+        for model in self.warm:
+            if stoppable and self.should_stop():
+                return math.inf
+            worst = max(worst, self.cost_of(predict_flown(self.xy[path], self.accept, model, dt_s=self.dt)))
+        return worst
 
     def window_gain(self, new: list[int], lo: int, hi: int) -> float:
         """What the change of ``new[lo..hi]`` gains, flown from the point before it to WINDOW points past."""
@@ -126,7 +132,7 @@ class _Search:
                    for model in (self.model, *self.warm))
 
     def try_move(self, new: list[int], lo: int, hi: int) -> bool:
-        if hi - lo > MAX_REVERSAL or self.window_gain(new, lo, hi) <= GAIN_M:
+        if hi - lo > MAX_REVERSAL or self.should_stop() or self.window_gain(new, lo, hi) <= GAIN_M:
             return False
         return self.try_whole(new)
 
@@ -158,12 +164,12 @@ def wasted_m(waypoints_xy: np.ndarray, flight: FlownPrediction) -> np.ndarray:
 
 
 def wider_acceptance(xy: np.ndarray, path: Sequence[int], model: FlyingModel, visit_m: float,
-                     widest_m: float, dt_s: float = DT_S) -> float:
+                     widest_m: float, dt_s: float = DT_S, should_stop: Callable[[], bool] = lambda: False) -> float:
     """The acceptance radius for the waypoints of ``path`` (either way round): of ``visit_m`` times
     ACCEPT_STEPS up to ``widest_m``, the one whose flight is shortest while leaving no more of its points
     outside ``visit_m`` of the track than the best flight at ``visit_m`` does. ``visit_m`` itself for a
     tour flown as drawn (no point's legs stretched WASTE_M over the polyline): it gains nothing there,
-    and a wider radius would only cut its corners."""
+    and a wider radius would only cut its corners. ``should_stop``: the radii not yet flown are left out."""
     xy = np.asarray(xy, dtype=float)
     radii = sorted({visit_m, *(visit_m * k for k in ACCEPT_STEPS if visit_m * k <= widest_m)})
     if len(radii) < 2 or len(path) < 4:
@@ -174,6 +180,8 @@ def wider_acceptance(xy: np.ndarray, path: Sequence[int], model: FlyingModel, vi
         """Each way's flight at ``radius`` and the points its track leaves outside ``visit_m``."""
         out = []
         for way in ways:
+            if radius != visit_m and should_stop():
+                break
             f = predict_flown(xy[way], radius, model, dt_s=dt_s, track_every_s=dt_s)
             if np.isfinite(f.taken_m[-1]):
                 out.append((f, int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > visit_m)), way))
@@ -217,7 +225,7 @@ def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: 
                  dt_s: float = DT_S, max_rounds: int = 10) -> FlownOrder:
     """Improve ``path`` (its first and last points stay) for the flight ``model`` makes of it."""
     xy = np.asarray(xy, dtype=float)
-    search = _Search(xy, path, model, accept_m, passed_cost_m, dt_s)
+    search = _Search(xy, path, model, accept_m, passed_cost_m, dt_s, should_stop)
     seed_cost = search.cost
     fixed = {0, len(path) - 1}
     near = near_lists(xy)
@@ -230,6 +238,8 @@ def refine_flown(xy: np.ndarray, path: list[int], model: FlyingModel, accept_m: 
             if should_stop():
                 break
             for w in near[v]:
+                if should_stop():
+                    break
                 if search.path.index(w) in fixed:
                     continue
                 if any(search.try_move(*c) for c in search.candidates(v, w)):

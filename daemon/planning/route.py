@@ -155,7 +155,7 @@ def _fly_search(xy: np.ndarray, order: list[int], closed: bool, flown: FlownSear
     path = [*order, order[0]] if closed else list(order)
     accept = flown.accept_m
     if flown.accept_max_m > flown.accept_m and not flown.passed_cost_m:  # a price on passing keeps the radius
-        accept = wider_acceptance(xy, path, flown.model, flown.accept_m, flown.accept_max_m)
+        accept = wider_acceptance(xy, path, flown.model, flown.accept_m, flown.accept_max_m, should_stop=stop)
     got = refine_flown(xy, path, flown.model, accept, passed_cost_m=flown.passed_cost_m, should_stop=stop)
     return (got.path[:-1] if closed else got.path), got.moves, accept
 

@@ -14,6 +14,7 @@ async def test_a_survey_planned_for_a_fast_wing_is_flown_as_predicted_and_shorte
     """survey100 at 22 m/s (SITL's plane.parm as the scenario's [vehicle]), with the default config's 10 s of
     search before takeoff: the same as on SITL (``tests/sitl/test_scenarios_on_sitl.py``); measured 8907 m from
     the first TP to the last (11 moves), +0.0 % of its prediction, 57 TPs outside 15 m of the track (the polyline
-    tour's prediction: 62-63)."""
-    summary, h = await fly_honestly("tours/survey100", tmp_path, speedup=25.0, timeout_s=200.0)
+    tour's prediction: 62-63). At 10x: beside other tests on 2 cores the same tour flown at 25x came out 2.7 %
+    longer than alone (9146 m), its loop's lag still within the fast-forward check."""
+    summary, h = await fly_honestly("tours/survey100", tmp_path, speedup=10.0, timeout_s=300.0)
     tour_planned_for_its_flight(summary, h)

@@ -156,10 +156,10 @@ async def test_a_survey_improved_for_its_flight_is_flown_shorter_by_arduplane(si
     than it flew the polyline tour (11355 m from the first TP to the last; measured: 8780 m), within 5 % of
     the planner's prediction (measured: -0.4 %), every TP taken once and no more of them left outside 15 m
     of the track than the polyline tour's prediction leaves (measured: 53 against 62-63)."""
-    # The search before takeoff runs until no move is kept (38 s and 14 moves on the development machine),
-    # so a machine's load does not decide how far it gets.
+    # The search before takeoff given 30 s (it converges in 38 s with 14 moves on the development machine; the
+    # default 10 s gave 12 moves, and SITL flew that tour in 8944 m, +0.5 %).
     config = Config()
-    config = replace(config, planner=replace(config.planner, flown_search_s=120.0))
+    config = replace(config, planner=replace(config.planner, flown_search_s=30.0))
     summary, h, texts = await fly_on_sitl("tours/survey100", sitl_binary, tmp_path, config=config)
     tour_planned_for_its_flight(summary, h)
     reached = sum(t.startswith("Reached waypoint") for t in texts)
