@@ -16,7 +16,9 @@ async def test_a_tp_inside_a_masts_margin_is_flown_to_its_aim_and_the_mast_passe
     from pathguard.configuration import Config
 
     cfg = Config()
-    summary, h = await fly_honestly("layouts/mast_near_tp", tmp_path)  # lagging at 25x on a loaded machine: 10.3 m
+    # at 10x: lagging at 25x on a loaded machine it passed by 10.3 m once, and in a loaded clean-clone run its
+    # reroute went to TP2 first and it collided (the same plan as alone, where it passes by 14.5 m)
+    summary, h = await fly_honestly("layouts/mast_near_tp", tmp_path, speedup=10.0)
     assert summary["home_reached"] and summary["tps_planned"] == len(summary["tps_visited"]), summary
     # 14.9-17.5 m over seven flights (the turn past the aim comes within a metre of the margin): 1 m of room
     assert 0 == summary["collisions"] and summary["min_clearance_m"] >= cfg.avoidance.safety_radius_m - 1.0, summary
