@@ -77,14 +77,14 @@ def tour_planned_for_its_flight():
     taken once and Home, the TPs at the wider acceptance radius, flown within 5 % of its prediction and at
     least 20 % shorter than the polyline tour was, and no more TPs left outside the mission's acceptance
     radius of the track than the polyline tour's prediction leaves."""
-    def check(summary: dict, h) -> None:
+    def check(summary: dict, h, bound: str = "flown_first_to_last_tp_m") -> None:
         assert (True, 0, True) == (summary["completed"], summary["collisions"], summary["home_reached"])
         assert 100 == len(summary["tps_visited"]) == len(set(summary["tps_visited"]))
         plan = h.of_kind("plan")[0]
         assert plan["flown_moves"] > 0 and plan["accept_m"] == 30.0, plan
         predicted = summary["predicted"]
         assert abs(predicted["difference_pct"]) <= 5.0, predicted
-        assert predicted["flown_first_to_last_tp_m"] <= 0.8 * SURVEY_POLYLINE_FLOWN_M, predicted
+        assert predicted[bound] <= 0.8 * SURVEY_POLYLINE_FLOWN_M, predicted
         polyline = h.polyline_tour_flights()
         assert predicted["flown_first_to_last_tp_m"] < min(length for length, _ in polyline)
         assert summary["tps_outside_acceptance"] <= min(outside for _, outside in polyline), (summary, polyline)
