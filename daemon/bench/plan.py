@@ -31,7 +31,7 @@ import numpy as np
 from pathguard.commands import common
 from pathguard.planning import nearest_neighbour, plan_route
 from pathguard.planning.dubins import improve_order
-from pathguard.planning.flown import FlownPrediction, FlyingModel, closest_approach_m, predict_flown
+from pathguard.planning.flown import FlyingModel, predict_flown
 from pathguard.planning.flown_order import refine_flown, wider_acceptance
 from pathguard.planning.problem import distance_matrix
 from pathguard.planning.sga import deadline_stop
@@ -219,9 +219,6 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
     """The SGA tour (Euclidean objective) of each instance flown at each airspeed, then improved for that
     flight for ``budget_s`` and flown again: medians over seeds of the Euclidean and the predicted flown
     lengths, the TPs passed outside the acceptance radius, the planning, search and prediction times."""
-    def outside(flight: FlownPrediction, xy: np.ndarray) -> int:
-        return int(np.count_nonzero(closest_approach_m(flight.track_xy, xy[1:]) > ACCEPT_M))
-
     fine = {"track_every_s": 0.2}
     out = []
     for layout, n, seeds in cases:
@@ -245,9 +242,9 @@ def fixed_wing(cases: tuple[tuple[str, int, int], ...], airspeeds: tuple[float, 
                 dubins, dubins_m = improve_order(xy, [*route.order, route.order[0]], model.turn_radius_m(),
                                                  budget_s=budget_s)
                 dubins_flown = predict_flown(xy[dubins], ACCEPT_M, model).length_m
-                rows.append((route.length_m, flown.length_m, flown.passed, outside(flown, xy), after.length_m,
-                             after.passed, outside(after, xy), accept, route.ms, search_ms, predict_ms, dubins_m,
-                             dubins_flown))
+                rows.append((route.length_m, flown.length_m, flown.passed, flown.outside(xy[1:], ACCEPT_M),
+                             after.length_m, after.passed, after.outside(xy[1:], ACCEPT_M), accept, route.ms,
+                             search_ms, predict_ms, dubins_m, dubins_flown))
             (euclid, length, passed, outside_before, searched, passed_after, outside_after, accept, plan_ms,
              search_ms, predict_ms, dubins_m, dubins_flown) = (statistics.median(c) for c in zip(*rows, strict=True))
             out.append({"layout": layout, "n": n, "airspeed_m_s": v, "turn_radius_m": round(model.turn_radius_m(), 1),

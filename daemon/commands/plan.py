@@ -29,7 +29,7 @@ from pathguard.commands import common
 from pathguard.errors import InputError, found_expected
 from pathguard.missions.files import load_mission, write_plan, write_waypoints
 from pathguard.planning import FlownSearch, PlannedRoute, plan_route, sga_params_from_config, tour_length
-from pathguard.planning.flown import FlownPrediction, FlyingModel, closest_approach_m, predict_flown
+from pathguard.planning.flown import FlownPrediction, FlyingModel, predict_flown
 
 HELP = "plan a mission file's tour and write the route picture and mission files"
 ORDER_ALL = ("random", "nn", "sga")  # the paper's Figure 5, left to right
@@ -70,9 +70,8 @@ def _plan_with_progress(name: str, run) -> PlannedRoute:
 
 
 def _flight(p: FlownPrediction, tps_xy: np.ndarray, visit_m: float) -> dict[str, float | int]:
-    outside = int(np.count_nonzero(closest_approach_m(p.track_xy, tps_xy) > visit_m))
     return {"predicted_flown_m": round(p.length_m, 1), "predicted_time_s": round(p.time_s, 1),
-            "predicted_passed": p.passed, "predicted_outside_acceptance": outside}
+            "predicted_passed": p.passed, "predicted_outside_acceptance": p.outside(tps_xy, visit_m)}
 
 
 def main(args: argparse.Namespace) -> int:

@@ -95,6 +95,10 @@ class FlownPrediction:
     reached: np.ndarray | None = None
     taken_pose: np.ndarray | None = None  # (n, 3) e, n and heading (CCW from east) as each was taken
 
+    def outside(self, points_xy: np.ndarray, radius_m: float) -> int:
+        """Points the track never comes within ``radius_m`` of (as finely as ``track_every_s`` sampled it)."""
+        return int(np.count_nonzero(closest_approach_m(self.track_xy, points_xy) > radius_m))
+
     @property
     def passed(self) -> int:
         """Waypoints taken only by crossing their finish line, never within the acceptance radius."""

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, closest_approach_m, predict_flown
+from pathguard.planning.flown import DT_S, FlownPrediction, FlyingModel, predict_flown
 from pathguard.planning.problem import distance_matrix
 
 WINDOW = 2  # legs flown past a change before its price is read
@@ -184,7 +184,7 @@ def wider_acceptance(xy: np.ndarray, path: Sequence[int], model: FlyingModel, vi
                 break
             f = predict_flown(xy[way], radius, model, dt_s=dt_s, track_every_s=dt_s)
             if np.isfinite(f.taken_m[-1]):
-                out.append((f, int(np.count_nonzero(closest_approach_m(f.track_xy, xy[way[1:-1]]) > visit_m)), way))
+                out.append((f, f.outside(xy[way[1:-1]], visit_m), way))
         return out
 
     at_visit = flights_at(visit_m)

@@ -70,7 +70,7 @@ class SimHarness:
         import numpy as np
 
         from pathguard.planning import plan_route
-        from pathguard.planning.flown import closest_approach_m, predict_flown, predicted_m
+        from pathguard.planning.flown import predict_flown, predicted_m
 
         d, radius = self.daemon.decision, self.daemon.cfg.mission.acceptance_radius_m
         xy = np.vstack([np.zeros((1, 2)), d.tps_xy])
@@ -78,8 +78,7 @@ class SimHarness:
         flights = []
         for way in (order[1:], order[:0:-1]):
             f = predict_flown(np.vstack([xy[[0, *way]], np.zeros((1, 2))]), radius, d.flying, track_every_s=0.1)
-            flights.append((predicted_m(f, 1, len(way)),
-                            int(np.count_nonzero(closest_approach_m(f.track_xy, d.tps_xy) > radius))))
+            flights.append((predicted_m(f, 1, len(way)), f.outside(d.tps_xy, radius)))
         return flights
 
 
