@@ -89,3 +89,17 @@ def clip_route(route_xy: np.ndarray, length_m: float) -> np.ndarray:
         out.append(b)
         left -= d
     return np.array(out)
+
+
+def legs_past(legs: list[Leg], reached: set[int], pos_xy: tuple[float, float],
+              heading_xy: tuple[float, float]) -> list[Leg] | None:
+    """``legs`` after the TPs ``reached`` when they are the route's first TPs (the aircraft flew them in its
+    order): from the first point still ahead of the aircraft (``heading_xy``) on the way to the next TP. None
+    when the route visits them in another order, or none remain."""
+    tps = [k for k, leg in enumerate(legs) if leg.role == "tp"]
+    if not reached or len(tps) <= len(reached) or {legs[k].tp for k in tps[:len(reached)]} != reached:
+        return None
+    start, next_tp = tps[len(reached) - 1] + 1, tps[len(reached)]
+    while start < next_tp and np.dot(np.subtract(legs[start].xy, pos_xy), heading_xy) < 0.0:
+        start += 1  # a detour point behind: flown past already, or a loop back to it
+    return list(legs[start:])

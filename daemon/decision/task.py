@@ -30,7 +30,7 @@ import numpy as np
 
 from pathguard.aircraft import turn_radius_m
 from pathguard.configuration import Config
-from pathguard.decision.active_route import Leg, RoutePlan, clip_route, legs_from_route, route_blocked
+from pathguard.decision.active_route import Leg, RoutePlan, clip_route, legs_from_route, legs_past, route_blocked
 from pathguard.decision.failsafe import LidarFailsafe
 from pathguard.decision.mission_owner import MissionOwner
 from pathguard.decision.mode_arbiter import ModeArbiter
@@ -846,11 +846,22 @@ class DecisionTask:
                 if not done and only_head_flies():
                     await self._extend(nn_plan)
                 sga = await worker_job
+            spliced = False
             if sga is not None and self.remaining != remaining:
-                # TPs were reached while it ran (a slow or retried replan): its route would fly back
-                # to them, and its items no longer line up with the mission in force. NN stays.
-                self.events.emit("replan_discarded", epoch=epoch, current=self.epoch, error="TPs reached meanwhile")
-                sga = None
+                # TPs were reached while it ran (a slow or retried replan; the NN route took the aircraft
+                # there). Flown in the replan's own order, its route on from them still stands: it was checked
+                # by flying it, and the NN route it replaces never was. Else it would fly back to them: NN stays.
+                reached = set(remaining) - set(self.remaining)
+                s_now = self.vehicle.state
+                tail = legs_past(sga, reached, self._position(s_now), tuple(heading_vector(s_now.heading_deg)))
+                spliced = tail is not None
+                told = [self.labels[tp] for tp in remaining if tp in reached]
+                if spliced:
+                    self.events.emit("replan_spliced", epoch=epoch, reached=told, items=len(tail))
+                else:
+                    self.events.emit("replan_discarded", epoch=epoch, current=self.epoch,
+                                     error="TPs reached meanwhile", reached=told)
+                sga = tail
             if sga is None and only_head_flies():
                 await self._extend(nn_plan)
             if sga is not None and epoch == self.epoch:
@@ -859,10 +870,11 @@ class DecisionTask:
                     self.events.emit("plan_discarded", source="sga", epoch=epoch, current=self.epoch)
                 elif self.plan is sga_plan:
                     self.mission.pending = None  # the whole NN route is not wanted any more
-                    if nn_active:  # same first items as the NN route: the item flown now stays current
+                    if nn_active and not spliced:  # same first items as the NN route: the item flown now stays
                         await self.mission.keep_place(sga_plan, sga_plan)
-                    else:
-                        await self.mission.resume_auto(1)
+                    else:  # past any of its TPs reached during the upload
+                        done = [sga_plan.seq_of_tp(tp) or 0 for tp in remaining if tp not in self.remaining]
+                        await self.mission.resume_auto(max([0, *done]) + 1)
                     self.replans += 1
                     self.replanned.append(sga_plan)
                     self.latency.sga.append(time.monotonic() - t_reading)
@@ -1130,7 +1142,7 @@ class DecisionTask:
         if result.flown_clearance_m is None:
             return {}
         margin = result.flown_clearance_m
-        return {"guides": result.guides, "conflict": result.conflict,
+        return {"guides": result.guides, "conflict": result.conflict, "check_cut_short": result.check_cut_short,
                 "flown_margin_m": round(margin, 1) if math.isfinite(margin) else None}
 
     async def _climb(self, epoch: int, row: Row, ids: set[int], sweep: Any, s: VehicleState,

@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from pathguard.planning.flown import FlyingModel, TurnFirst, predict_flown
+from pathguard.planning.obstacles import segments_clear
 from pathguard.planning.problem import cumulative_m
 
 CHECK_DT_S = 0.25  # flight step of the check: turns of 15-50 m are resolved to 2.5-5.5 m
@@ -48,7 +50,11 @@ class RouteCheck:
     wind_en: tuple[float, float] = (0.0, 0.0)
     horizon_m: float = 1000.0  # how much of the route is flown
     max_guides: int = 4
-    budget_s: float = 0.3
+    # A cap on the search's wall time, not its measure: every candidate is flown (one guide's search takes
+    # about 0.12 s on a desktop core), so a loaded machine takes longer and finds the same guides. A search
+    # cut at 0.3 s on a loaded CI worker kept a hairpin 42 m into a mast's keep-out; the whole search, the
+    # same one at any load, clears it by 17 m.
+    budget_s: float = 3.0
     # The head beam's block distance: a track whose nose points at a mapped body nearer than this is stopped
     # by the reflex however clear its turn passes (a hairpin after a TP beside it swings the nose across it).
     # 0: not checked.
@@ -62,6 +68,7 @@ class Flyable:
     guides: int  # guide points inserted
     clearance_m: float  # the flight's least clearance (track to mapped edge, less the required margin), horizon
     conflict: bool  # the flight still enters a keep-out within the horizon
+    cut_short: bool = False  # with a conflict left, the wall-time cap stopped the search
 
 
 def _required(bodies: np.ndarray, clearance_m: float, fixed_xy: np.ndarray) -> np.ndarray:
@@ -185,9 +192,10 @@ def _candidates(body: np.ndarray, keep_out_m: float, corner: np.ndarray, turn_m:
 
 
 def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list[tuple[float, float, float]],
-                 check: RouteCheck) -> Flyable:
+                 check: RouteCheck, cancel: Callable[[], bool] | None = None) -> Flyable:
     """``waypoints_xy`` (the route after ``check.lead_xy``) with guide points where its flight, from the
-    check's start, enters an obstacle's keep-out (``bodies``: mapped x, y, radius)."""
+    check's start, enters an obstacle's keep-out (``bodies``: mapped x, y, radius). ``cancel``: the situation
+    changed and nobody waits for this route (checked between candidates)."""
     route = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     index = np.asarray(point_index, dtype=int).reshape(-1)
     prefix = np.asarray([check.start_xy] if check.start_xy is not None else [], dtype=float).reshape(-1, 2)
@@ -205,7 +213,10 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
 
     lead_end = off - 1 if len(check.lead_xy) else 0
     best, guides = _fly(flown(route), check, b, keep_out, lead_end=lead_end), 0
-    while best.obstacle >= 0 and guides < check.max_guides and time.perf_counter() < deadline:
+    def stop() -> bool:
+        return time.perf_counter() >= deadline or (cancel is not None and cancel())
+
+    while best.obstacle >= 0 and guides < check.max_guides and not stop():
         at = best.target - off  # the route's waypoint being flown to when the track went in
         if at < 0 or best.target < 1:
             break  # in the lead (the detour already flying): not this route's to change
@@ -218,9 +229,14 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
         chosen, chosen_key = None, None
         for place in places:
             corner = pts[off + place - 1] if off + place >= 1 else pts[0]
-            for g in _candidates(b[best.obstacle], float(keep_out[best.obstacle]), corner, turn_m):
-                if (np.hypot(*(b[:, :2] - g).T) < keep_out).any():
-                    continue  # a guide point inside a keep-out
+            ring = _candidates(b[best.obstacle], float(keep_out[best.obstacle]), corner, turn_m)
+            after = pts[off + place] if off + place < len(pts) else ring
+            # a guide point inside a keep-out, or one whose leg in or out crosses one (flown straight between
+            # its turns, the track goes through it): not flown, a quarter of the candidates flown before
+            ok = (np.hypot(ring[:, None, 0] - b[None, :, 0], ring[:, None, 1] - b[None, :, 1]) >= keep_out).all(axis=1)
+            ok &= segments_clear(np.broadcast_to(corner, ring.shape), ring, b[:, :2], keep_out)
+            ok &= segments_clear(ring, np.broadcast_to(after, ring.shape), b[:, :2], keep_out)
+            for g in ring[ok]:
                 trial = np.insert(route, place, g, axis=0)
                 # Flown from where the flight so far takes the waypoint before the guide, round the detour
                 # to the TP after it (its leg cut to a few turns: a far TP is not this check's) and on.
@@ -235,11 +251,14 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
                 conflict = base + f.conflict_m
                 if chosen_key is None or key < chosen_key:
                     chosen, chosen_key = (trial, conflict, place), key
-                if time.perf_counter() >= deadline:
+                if stop():
                     break
+            if stop():
+                break
         if chosen is None or chosen[1] <= best.conflict_m:
             break  # nothing flies further clear than what is there
         route, index = chosen[0], np.insert(index, chosen[2], -1)
         best = _fly(flown(route), check, b, keep_out, lead_end=lead_end)  # the whole horizon again, past the TP
         guides += 1
-    return Flyable(route, index, guides, best.margin_m, best.obstacle >= 0)
+    cut_short = best.obstacle >= 0 and guides < check.max_guides and time.perf_counter() >= deadline
+    return Flyable(route, index, guides, best.margin_m, best.obstacle >= 0, cut_short)

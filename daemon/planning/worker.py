@@ -66,6 +66,7 @@ class PlanResult:
     guides: int = 0  # guide points the flight check added (``PlanJob.check``)
     flown_clearance_m: float | None = None  # the checked flight's least margin outside every keep-out
     conflict: bool = False  # the checked flight still enters a keep-out
+    check_cut_short: bool = False  # the flight check's wall-time cap stopped its search with a conflict left
 
 
 def lower_priority(steps: int) -> str | None:
@@ -107,7 +108,8 @@ def _worker_main(conn, newest_epoch) -> None:
             xy, index, checked = route.waypoints_xy, route.point_index, None
             if job.check is not None:
                 try:
-                    checked = make_flyable(xy, index, job.bodies, job.check)
+                    checked = make_flyable(xy, index, job.bodies, job.check,
+                                           cancel=lambda epoch=job.epoch: newest_epoch.value != epoch)
                     xy, index = checked.waypoints_xy, checked.point_index
                 except Exception as exc:  # the route planned still stands: better unchecked than none
                     log.error("flight_check_failed", epoch=job.epoch, error=f"{type(exc).__name__}: {exc}")
@@ -118,7 +120,8 @@ def _worker_main(conn, newest_epoch) -> None:
                                 accept_m=route.accept_m,
                                 guides=checked.guides if checked else 0,
                                 flown_clearance_m=round(float(checked.clearance_m), 2) if checked else None,
-                                conflict=bool(checked.conflict) if checked else False)
+                                conflict=bool(checked.conflict) if checked else False,
+                                check_cut_short=bool(checked.cut_short) if checked else False)
         except Exception as exc:  # the worker reports, the daemon decides
             result = PlanResult(job.epoch, False, error=f"{type(exc).__name__}: {exc}",
                                 ms=(time.perf_counter() - t0) * 1000.0)

@@ -157,8 +157,8 @@ async def test_lidar_spikes_do_not_beat_the_debounce(tmp_path):
 @pytest.mark.parametrize("name", ["worker_kill", "worker_hang"])
 async def test_worker_failure_keeps_the_nn_route_and_the_next_replan_succeeds(tmp_path, name):
     """A killed or hung SGA worker leaves the NN route in force; it is restarted, and the same
-    situation's replan, asked again of the new worker, replaces the NN detour (unless TPs were
-    reached meanwhile: then its stale route is discarded and the NN route flies on). When a newer
+    situation's replan, asked again of the new worker, replaces the NN detour (TPs reached meanwhile in its
+    order: its route on from them; in another order: it is discarded and the NN route flies on). When a newer
     obstacle supersedes the failed replan while the worker restarts, the failure is still told and the
     newer obstacle's replan is the restarted worker's."""
     summary, h = await fly(name, tmp_path, honest=True)

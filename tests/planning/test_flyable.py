@@ -4,12 +4,13 @@ gets guide points that turn the aircraft away, a route that already flies clear 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
 
-from pathguard.planning import plan_route
-from pathguard.planning.flown import FlyingModel, predict_flown
+from pathguard.planning import flyable, plan_route
+from pathguard.planning.flown import FlyingModel, TurnFirst, predict_flown
 from pathguard.planning.flyable import RouteCheck, make_flyable
 
 ACCEPT_M = 15.0
@@ -158,3 +159,44 @@ def test_the_whole_route_is_flown_when_its_horizon_is_unbounded():
     near = RouteCheck(X8, ACCEPT_M, SAFETY_M, start_heading_rad=start, sight_m=HEAD_BLOCK_M, budget_s=2.0)
     assert make_flyable(far, index, [TOWER], near).guides == 0
     assert make_flyable(far, index, [TOWER], replace(near, horizon_m=math.inf)).guides >= 1
+
+
+# SITL's mast_near_tp replanned on a loaded CI worker: after the NN detour east of the mast, TP2, then TP1's
+# aim 41 m north of the mast, the planner's arc round its keep-out, TP3 and Home; 11.1 m/s with the 35.7 deg
+# that stall prevention leaves (turns of ~18 m), the reflex's right turn first.
+LOADED_ROUTE = np.array([[300.0, 400.0], [-0.2, 414.5], [10.8, 412.4], [20.5, 408.4], [28.9, 402.0], [35.3, 393.6],
+                         [300.0, 0.0], [0.0, 0.0]])
+LOADED_INDEX = np.array([0, 1, -1, -1, -1, -1, 2, 3])
+LOADED_MAST = (0.34, 373.46, 10.0)
+LOADED_CHECK = RouteCheck(FlyingModel(11.1, 35.745, 15.0, 0.75, 1.0311), ACCEPT_M, SAFETY_M,
+                          start_xy=(0.26, 333.01), start_heading_rad=1.5493, start_roll_rad=0.0519,
+                          turn_first=TurnFirst((18.137, 324.209), 17.873, True), lead_xy=((85.3, 348.35),),
+                          wind_en=(-0.27, 0.62), horizon_m=math.inf, sight_m=41.92)
+
+
+class _SlowClock:
+    """``time.perf_counter`` of a machine ``factor`` times slower: its seconds pass that much sooner."""
+
+    def __init__(self, factor: float) -> None:
+        self.factor, self.t0 = factor, time.perf_counter()
+
+    def perf_counter(self) -> float:
+        return self.t0 + (time.perf_counter() - self.t0) * self.factor
+
+
+def test_a_loaded_machine_finds_the_same_guide_points_later_not_worse_ones_sooner(monkeypatch):
+    """The hairpin after TP1 swings the flight into the mast's keep-out and the nose onto it. The search flies
+    every candidate before it picks one, so a machine 4 times slower picks the same guide point (a search cut at
+    its former 0.3 s there kept a flight 42 m into the keep-out, and ArduPlane passed the mast by 4-8 m)."""
+    route = (LOADED_ROUTE, LOADED_INDEX, [LOADED_MAST])
+    unhurried = make_flyable(*route, LOADED_CHECK)
+    assert unhurried.guides >= 1 and not unhurried.conflict and unhurried.clearance_m > 0.0
+    monkeypatch.setattr(flyable, "time", _SlowClock(4.0))
+    loaded = make_flyable(*route, LOADED_CHECK)
+    assert not loaded.conflict and not loaded.cut_short
+    assert loaded.waypoints_xy.tolist() == unhurried.waypoints_xy.tolist()
+
+
+def test_a_search_stopped_by_its_cap_says_so():
+    got = make_flyable(LOADED_ROUTE, LOADED_INDEX, [LOADED_MAST], replace(LOADED_CHECK, budget_s=0.0))
+    assert (True, True, 0) == (got.conflict, got.cut_short, got.guides)
