@@ -107,12 +107,16 @@ async def test_shipped_scenario_flies_on_arduplane_as_on_the_built_in_simulator(
 
 # staggered_towers: 9.9-11.8 m over six runs (the first tower met head-on at 37-38 m): the 10 m target is not
 # held every time, so it asks no collision and 8 m there (below the target; the issue stays open)
-# mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs), at 10x 14.3-16.5 m over four: flown at 10x. (Its
+# mast_near_tp at 15x: 6.6, 8.2, 14.3 and 14.6 m (four runs), at 10x 14.3-16.5 m over four. (Its
 # tlogs: ArduPlane's HEARTBEAT shows GUIDED within 0.01 simulated s of acknowledging DO_REPOSITION, the limit is
 # sent again 0.2-0.4 s later, and the airspeed still rises to 12.2-12.6 m/s in the turn after it is acknowledged.)
+# Beside a 2-core load at 10x the daemon's reading -> command took 20-55 wall ms, 0.2-0.55 simulated s against the
+# 0.2 s every distance is sized with, and the reflex's turn passed the mast by 8.6-10.4 m in 5 of 9 flights
+# (14-16 m unloaded); at 5x under the same load, 13.6 and 14.9 m: flown at 5x (~55 s).
+# Its speedup is the one the daemon's own reaction keeps honest, not the event loop's lag alone.
 @pytest.mark.parametrize(("name", "least_m", "speedup"), [("crosswind_tower", 10.0, SPEEDUP),
                                                           ("staggered_towers", 8.0, SPEEDUP),
-                                                          ("mast_near_tp", 10.0, 10.0)])
+                                                          ("mast_near_tp", 10.0, 5.0)])
 async def test_towers_are_passed_by_arduplanes_own_plane_by_the_safety_margin(name, least_m, speedup, sitl_binary,
                                                                                  tmp_path):
     """SITL's own plane.parm (22 m/s, slowed to the 11.1 m/s the 40 m LIDAR protects; stall prevention leaves
