@@ -107,6 +107,8 @@ def _worker_main(conn, newest_epoch) -> None:
                 cancel=lambda epoch=job.epoch: newest_epoch.value != epoch, params=job.params, flown=job.flown)
             xy, index, checked = route.waypoints_xy, route.point_index, None
             if job.check is not None:
+                with contextlib.suppress(BrokenPipeError, OSError):
+                    conn.send(("checking", job.epoch))  # alive: the check's own time cap starts now
                 try:
                     checked = make_flyable(xy, index, job.bodies, job.check,
                                            cancel=lambda epoch=job.epoch: newest_epoch.value != epoch)
@@ -205,11 +207,15 @@ class PlannerWorker:
                 if self.kill_next_job:  # fault injection: killed with the job in hand
                     self.kill_next_job = False
                     self.kill()
+                # Silent past the planner's time (a hang) is a failure; the flight check, told as it starts,
+                # has its own cap: a long check is not taken for a hung planner, nor a hang for a long check.
+                flown_s = job.flown.budget_s if job.flown is not None else 0.0
+                timeout_s = job.deadline_s + flown_s + job.slow_s + self.margin_s
                 while True:
-                    flown_s = (job.flown.budget_s if job.flown is not None else 0.0) + (
-                        job.check.budget_s if job.check is not None else 0.0)
-                    result = await self._recv(job.deadline_s + flown_s + job.slow_s + self.margin_s)
-                    if isinstance(result, PlanResult) and result.epoch == job.epoch:
+                    result = await self._recv(timeout_s)
+                    if result == ("checking", job.epoch) and job.check is not None:
+                        timeout_s = job.check.budget_s + job.slow_s + self.margin_s
+                    elif isinstance(result, PlanResult) and result.epoch == job.epoch:
                         return result
             except (TimeoutError, EOFError, OSError, BrokenPipeError) as exc:
                 reason = "hung" if isinstance(exc, TimeoutError) else "died"

@@ -62,6 +62,31 @@ async def test_hung_worker_is_killed_after_deadline_and_margin():
         assert (await worker.plan(job(2))).ok
 
 
+async def test_a_hang_before_a_long_flight_check_is_told_at_the_planners_deadline_not_the_checks_cap():
+    """A job with a flight check capped at 60 s: the worker silent in its planning is taken for hung at
+    deadline + margin, not after the check's cap (a hang was told 4 s late once the cap was 3 s)."""
+    import time
+
+    from pathguard.planning.flown import FlyingModel
+    from pathguard.planning.flyable import RouteCheck
+
+    mast, start = (0.0, 0.0, 12.0), (-40.0, -80.0)
+    points = [(19.2, -24.3), (-620.0, 678.0)]
+    heading = float(np.arctan2(points[0][1] - start[1], points[0][0] - start[0]))
+    check = RouteCheck(FlyingModel(10.0, 45.0, 15.0, 0.75), 15.0, 15.0, start_xy=start, start_heading_rad=heading,
+                       budget_s=60.0)
+    keep_out = [(0.0, 0.0, float(np.hypot(*points[0])) - 1.0)]
+    checked = {"points": points, "start": 0, "end": 1, "obstacles": keep_out, "algorithm": "nn", "check": check,
+               "bodies": [mast], "deadline_s": 0.01}
+    async with PlannerWorker(margin_s=0.3) as worker:
+        t0 = time.monotonic()
+        with pytest.raises(WorkerUnavailable, match="hung"):
+            await worker.plan(PlanJob(epoch=1, hang_s=30.0, **checked))
+        assert time.monotonic() - t0 < 30.0  # told long before its 30 s hang ends, or the check's cap
+        result = await worker.plan(PlanJob(epoch=2, **checked))
+    assert result.ok and result.guides >= 1 and 1 == worker.restarts
+
+
 @pytest.mark.parametrize("cancel_after_s", [0.0, 0.1])
 async def test_a_caller_cancelled_while_a_hung_worker_restarts_gets_a_started_worker(cancel_after_s):
     """The hung job's caller is superseded while the replacement starts (a newer obstacle): the restart
