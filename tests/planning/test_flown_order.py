@@ -56,7 +56,7 @@ def test_the_tour_improved_for_its_flight_flies_shorter_and_keeps_every_point(se
     route = plan_route(xy, algorithm="sga", seed=seed)
     path = [*route.order, route.order[0]]
     before = predict_flown(xy[path], ACCEPT_M, SITL_PLANE)
-    got = refine_flown(xy, path, SITL_PLANE, ACCEPT_M)
+    got = refine_flown(xy, path, SITL_PLANE, ACCEPT_M, max_rounds=1)  # one round: converged took 32 s loaded
     assert got.path[0] == got.path[-1] == 0 and sorted(got.path[:-1]) == list(range(len(xy)))
     after = predict_flown(xy[got.path], ACCEPT_M, SITL_PLANE)
     assert got.moves > 0 and got.cost_m < got.seed_cost_m
