@@ -285,6 +285,26 @@ async def test_a_new_obstacle_while_a_replan_runs_cancels_it_and_the_newest_repl
     assert newest_epoch_flies(h.events)
 
 
+async def test_a_replan_answering_after_the_next_tp_flies_on_from_it(tmp_path):
+    """The worker holds its answer 40 simulated s: the NN route takes the aircraft round the tower and on to
+    the TP it rejoins at meanwhile. The replan visits that TP first too, so its route on from there replaces
+    the NN route (checked by flying it; the NN route never was) and every TP is still taken once."""
+    summary, h = await fly("replan_late", tmp_path)
+    flown_ok(summary)
+    at = h.events.index
+    rejoined = h.of_kind("reroute")[0]["next_tp"]
+    spliced = h.of_kind("replan_spliced")
+    assert 1 == len(spliced) and [rejoined] == spliced[0]["reached"], spliced
+    assert [] == h.of_kind("replan_discarded")
+    reached = next(e for e in h.of_kind("tp_reached") if e["tp"] == rejoined)
+    replan = next(e for e in h.of_kind("replan") if e["epoch"] == spliced[0]["epoch"])
+    active = next(e for e in h.of_kind("sga_active") if e["epoch"] == spliced[0]["epoch"])
+    assert at(reached) < at(replan) < at(spliced[0]) < at(active)
+    sga = next(e for e in h.of_kind("upload") if e["source"] == "sga" and at(e) > at(spliced[0]))
+    assert sga["items"] == spliced[0]["items"] + 3  # Home (seq 0), the route on, the pass over Home, the return
+    assert replan["order"] == summary["tps_visited"]  # the NN route's first TP, then the replan's order on
+
+
 async def test_an_initial_mission_that_never_verifies_fails_the_start(tmp_path):
     """Every upload of the first mission NACKed: the daemon never says ready nor arms, and fails with
     an error naming the outcome (the service manager restarts it) instead of flying nothing."""
