@@ -489,14 +489,20 @@ class SimFlight:
     def _loop_lag_ms(self) -> dict[str, Any]:
         """How late the event loop ran (wall ms), and that lag in simulated time: run faster than real time, a
         loop that falls behind stretches every reaction by the speedup, so the flight no longer shows what the
-        daemon does at 1x. ``fast_forward_ok``: the p99 in simulated time is within SIM_LAG_BUDGET_S."""
+        daemon does at 1x. ``fast_forward_ok``: the p99 in simulated time is within SIM_LAG_BUDGET_S, and the
+        simulated LIDAR kept up: a LIDAR failsafe with no LIDAR fault injected is the rig starved (its 200
+        simulated ms of staleness are 8 wall ms at 25x), not the daemon's flight (``lidar_fell_behind``)."""
         lags = np.array([lag for _t, lag in self.loop_lag.samples]) * 1000.0
         if not len(lags):
             return {"n": 0, "p50": None, "p99": None, "max": None, "p99_sim": None, "fast_forward_ok": None}
         p99 = float(np.percentile(lags, 99))
+        injected = any(f.kind.startswith("lidar_") for f in self.scenario.faults)
+        behind = not injected and self.events is not None and any(
+            e.get("cause") == "lidar_unhealthy" for e in self.events.of_kind("failsafe"))
         return {"n": len(lags), "p50": round(float(np.median(lags)), 2), "p99": round(p99, 2),
                 "max": round(float(lags.max()), 2), "p99_sim": round(p99 * self.speedup, 1),
-                "fast_forward_ok": p99 * self.speedup / 1000.0 <= SIM_LAG_BUDGET_S}
+                "lidar_fell_behind": behind,
+                "fast_forward_ok": p99 * self.speedup / 1000.0 <= SIM_LAG_BUDGET_S and not behind}
 
     def _tp_approach(self, track: np.ndarray) -> dict[str, Any]:
         """How close the true track came to each TP: ArduPlane takes a TP it flies past outside its
@@ -562,7 +568,8 @@ class SimFlight:
         if lag["fast_forward_ok"] is False:
             log.warning("fast_forward_lagged", speedup=self.speedup, loop_lag_p99_ms=lag["p99"],
                         loop_lag_p99_sim_ms=lag["p99_sim"], budget_sim_ms=SIM_LAG_BUDGET_S * 1000.0,
-                        hint="the loop fell behind the simulated clock: fly at a lower --speedup")
+                        lidar_fell_behind=lag["lidar_fell_behind"],
+                        hint="the loop or the simulated LIDAR fell behind the simulated clock: fly slower (--speedup)")
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self._write_world()
         for flushing in (self.events, self.timeline, self.tlog):

@@ -52,3 +52,18 @@ async def test_a_flight_whose_loop_is_blocked_says_its_fast_forward_lagged(tmp_p
     assert calm["n"] > 100 and calm["fast_forward_ok"] is True, calm
     assert blocked_lag["fast_forward_ok"] is False and blocked_lag["p99"] >= 25.0, blocked_lag
     assert abs(blocked_lag["p99_sim"] - blocked_lag["p99"] * 10.0) <= 0.1
+
+
+def test_a_lidar_failsafe_nobody_injected_is_a_rig_that_fell_behind():
+    """The simulated LIDAR starved (200 simulated ms of staleness are 8 wall ms at 25x): the flight is not the
+    daemon's, so it is flown again slower. A failsafe of an injected LIDAR fault is the flight's own."""
+    from pathguard.report.events import EventLog
+
+    for scenario, behind in (("no_obstacle", True), ("faults/lidar_stale", False)):
+        flight = SimFlight(scenario, speedup=25.0)
+        flight.loop_lag.samples = [(float(i), 0.001) for i in range(100)]  # the loop itself kept up
+        flight.events = EventLog()
+        assert (False, True) == (flight._loop_lag_ms()["lidar_fell_behind"], flight._loop_lag_ms()["fast_forward_ok"])
+        flight.events.emit("failsafe", cause="lidar_unhealthy", action="continue_raised", connected=True)
+        lag = flight._loop_lag_ms()
+        assert (behind, not behind) == (lag["lidar_fell_behind"], lag["fast_forward_ok"]), scenario
