@@ -490,14 +490,14 @@ class SimFlight:
         """How late the event loop ran (wall ms), and that lag in simulated time: run faster than real time, a
         loop that falls behind stretches every reaction by the speedup, so the flight no longer shows what the
         daemon does at 1x. ``fast_forward_ok``: the p99 in simulated time is within SIM_LAG_BUDGET_S, and the
-        simulated LIDAR kept up: a LIDAR failsafe with no LIDAR fault injected is the rig starved (its 200
+        simulated LIDAR kept up: more LIDAR failsafes than LIDAR faults injected is the rig starved (its 200
         simulated ms of staleness are 8 wall ms at 25x), not the daemon's flight (``lidar_fell_behind``)."""
         lags = np.array([lag for _t, lag in self.loop_lag.samples]) * 1000.0
         if not len(lags):
             return {"n": 0, "p50": None, "p99": None, "max": None, "p99_sim": None, "fast_forward_ok": None}
         p99 = float(np.percentile(lags, 99))
-        injected = any(f.kind.startswith("lidar_") for f in self.scenario.faults)
-        behind = not injected and self.events is not None and any(
+        injected = sum(f.kind.startswith("lidar_") for f in self.scenario.faults)
+        behind = self.events is not None and injected < sum(
             e.get("cause") == "lidar_unhealthy" for e in self.events.of_kind("failsafe"))
         return {"n": len(lags), "p50": round(float(np.median(lags)), 2), "p99": round(p99, 2),
                 "max": round(float(lags.max()), 2), "p99_sim": round(p99 * self.speedup, 1),

@@ -56,14 +56,17 @@ async def test_a_flight_whose_loop_is_blocked_says_its_fast_forward_lagged(tmp_p
 
 def test_a_lidar_failsafe_nobody_injected_is_a_rig_that_fell_behind():
     """The simulated LIDAR starved (200 simulated ms of staleness are 8 wall ms at 25x): the flight is not the
-    daemon's, so it is flown again slower. A failsafe of an injected LIDAR fault is the flight's own."""
+    daemon's, so it is flown again slower. The failsafe of an injected LIDAR outage is the flight's own; one
+    more (a rehearsal's `lidar_stale` flapped in and out of it 4 times) is the rig's."""
     from pathguard.report.events import EventLog
 
-    for scenario, behind in (("no_obstacle", True), ("faults/lidar_stale", False)):
+    for scenario, failsafes, behind in (("no_obstacle", 1, True), ("faults/lidar_stale", 1, False),
+                                        ("faults/lidar_stale", 2, True)):
         flight = SimFlight(scenario, speedup=25.0)
         flight.loop_lag.samples = [(float(i), 0.001) for i in range(100)]  # the loop itself kept up
         flight.events = EventLog()
         assert (False, True) == (flight._loop_lag_ms()["lidar_fell_behind"], flight._loop_lag_ms()["fast_forward_ok"])
-        flight.events.emit("failsafe", cause="lidar_unhealthy", action="continue_raised", connected=True)
+        for _ in range(failsafes):
+            flight.events.emit("failsafe", cause="lidar_unhealthy", action="continue_raised", connected=True)
         lag = flight._loop_lag_ms()
-        assert (behind, not behind) == (lag["lidar_fell_behind"], lag["fast_forward_ok"]), scenario
+        assert (behind, not behind) == (lag["lidar_fell_behind"], lag["fast_forward_ok"]), (scenario, failsafes)

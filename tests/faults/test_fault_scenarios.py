@@ -115,7 +115,7 @@ async def test_lidar_outage_takes_the_configured_failsafe_and_recovers(tmp_path,
     """No LIDAR readings: the configured failsafe, a STATUSTEXT to the autopilot, and recovery when they return."""
     cfg = load_config()
     cfg = replace(cfg, avoidance=replace(cfg.avoidance, lidar_failsafe=action))
-    summary, h = await fly(name, tmp_path, cfg)
+    summary, h = await fly(name, tmp_path, cfg, honest=True)  # a starved rig's LIDAR flaps: flown again slower
     flown_ok(summary)
     assert [action] == [e["action"] for e in h.of_kind("failsafe")]
     assert [action] == [e["action"] for e in h.of_kind("failsafe_cleared")]
