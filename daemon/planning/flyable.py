@@ -191,6 +191,26 @@ def _candidates(body: np.ndarray, keep_out_m: float, corner: np.ndarray, turn_m:
                      + [corner + ring[::2] * f * turn_m for f in (2.0, 4.0)])
 
 
+def _guides_to_try(pts: np.ndarray, off: int, places: list[int], obstacle: int, bodies: np.ndarray,
+                   keep_out: np.ndarray, turn_m: float) -> list[tuple[int, np.ndarray]]:
+    """(place, guide point) pairs worth flying: at each of ``places`` (into the route, after ``off`` flown
+    points of ``pts``) the candidates round ``obstacle`` and round the waypoint before, less those inside a
+    keep-out and those whose leg in or out crosses one (flown straight between its turns, the track goes
+    through it: three quarters of the candidates). A keep-out a leg's own end lies in is no crossing: the
+    flight starting in one only leaves it."""
+    out = []
+    for place in places:
+        corner, after = pts[off + place - 1] if off + place >= 1 else pts[0], pts[off + place]
+        ring = _candidates(bodies[obstacle], float(keep_out[obstacle]), corner, turn_m)
+        ok = (np.hypot(ring[:, None, 0] - bodies[None, :, 0], ring[:, None, 1] - bodies[None, :, 1])
+              >= keep_out).all(axis=1)
+        for end in (corner, after):
+            free = np.hypot(*(bodies[:, :2] - end).T) >= keep_out
+            ok &= segments_clear(np.broadcast_to(end, ring.shape), ring, bodies[free, :2], keep_out[free])
+        out.extend((place, g) for g in ring[ok])
+    return out
+
+
 def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list[tuple[float, float, float]],
                  check: RouteCheck, cancel: Callable[[], bool] | None = None) -> Flyable:
     """``waypoints_xy`` (the route after ``check.lead_xy``) with guide points where its flight, from the
@@ -213,6 +233,7 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
 
     lead_end = off - 1 if len(check.lead_xy) else 0
     best, guides = _fly(flown(route), check, b, keep_out, lead_end=lead_end), 0
+
     def stop() -> bool:
         return time.perf_counter() >= deadline or (cancel is not None and cancel())
 
@@ -227,32 +248,21 @@ def make_flyable(waypoints_xy: np.ndarray, point_index: np.ndarray, bodies: list
         next_tp = next((k for k in range(at, len(route)) if index[k] >= 0), len(route) - 1)
         pts = np.vstack([prefix, route])
         chosen, chosen_key = None, None
-        for place in places:
-            corner = pts[off + place - 1] if off + place >= 1 else pts[0]
-            ring = _candidates(b[best.obstacle], float(keep_out[best.obstacle]), corner, turn_m)
-            after = pts[off + place] if off + place < len(pts) else ring
-            # a guide point inside a keep-out, or one whose leg in or out crosses one (flown straight between
-            # its turns, the track goes through it): not flown, a quarter of the candidates flown before
-            ok = (np.hypot(ring[:, None, 0] - b[None, :, 0], ring[:, None, 1] - b[None, :, 1]) >= keep_out).all(axis=1)
-            ok &= segments_clear(np.broadcast_to(corner, ring.shape), ring, b[:, :2], keep_out)
-            ok &= segments_clear(ring, np.broadcast_to(after, ring.shape), b[:, :2], keep_out)
-            for g in ring[ok]:
-                trial = np.insert(route, place, g, axis=0)
-                # Flown from where the flight so far takes the waypoint before the guide, round the detour
-                # to the TP after it (its leg cut to a few turns: a far TP is not this check's) and on.
-                first = off + place - 1
-                base = float(best.taken_m[first]) if first > 0 else 0.0
-                stretch, left_m = _stretch(np.vstack([pts[first], trial[place:next_tp + 3]]),
-                                           next_tp + 2 - place, 6.0 * turn_m + check.accept_m)
-                f = _fly(stretch, check, b, keep_out, pose=best.taken_pose[first] if first > 0 else None)
-                done = bool(np.isfinite(f.taken_m).all())
-                cost = base + f.length_m + left_m
-                key = (not (done and math.isinf(f.conflict_m)), cost if math.isinf(f.conflict_m) else -f.conflict_m)
-                conflict = base + f.conflict_m
-                if chosen_key is None or key < chosen_key:
-                    chosen, chosen_key = (trial, conflict, place), key
-                if stop():
-                    break
+        for place, g in _guides_to_try(pts, off, places, best.obstacle, b, keep_out, turn_m):
+            trial = np.insert(route, place, g, axis=0)
+            # Flown from where the flight so far takes the waypoint before the guide, round the detour
+            # to the TP after it (its leg cut to a few turns: a far TP is not this check's) and on.
+            first = off + place - 1
+            base = float(best.taken_m[first]) if first > 0 else 0.0
+            stretch, left_m = _stretch(np.vstack([pts[first], trial[place:next_tp + 3]]),
+                                       next_tp + 2 - place, 6.0 * turn_m + check.accept_m)
+            f = _fly(stretch, check, b, keep_out, pose=best.taken_pose[first] if first > 0 else None)
+            done = bool(np.isfinite(f.taken_m).all())
+            cost = base + f.length_m + left_m
+            key = (not (done and math.isinf(f.conflict_m)), cost if math.isinf(f.conflict_m) else -f.conflict_m)
+            conflict = base + f.conflict_m
+            if chosen_key is None or key < chosen_key:
+                chosen, chosen_key = (trial, conflict, place), key
             if stop():
                 break
         if chosen is None or chosen[1] <= best.conflict_m:
