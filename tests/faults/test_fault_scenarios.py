@@ -286,7 +286,7 @@ async def test_a_new_obstacle_while_a_replan_runs_cancels_it_and_the_newest_repl
 
 
 async def test_a_replan_answering_after_the_next_tp_flies_on_from_it(tmp_path):
-    """The worker holds its answer 40 simulated s: the NN route takes the aircraft round the tower and on to
+    """The worker holds its answer 60 simulated s: the NN route takes the aircraft round the tower and on to
     the TP it rejoins at meanwhile. The replan visits that TP first too, so its route on from there replaces
     the NN route (checked by flying it; the NN route never was) and every TP is still taken once."""
     summary, h = await fly("replan_late", tmp_path)
