@@ -25,6 +25,13 @@ ASSUMED_OBSTACLE_RADIUS_M = 10.0  # a single return says nothing of the obstacle
 STALL_BANK_FLOOR_DEG = 25.0  # the bank ArduPlane's stall prevention always allows (Plane::update_load_factor)
 SPEED_STEP_M_S = 0.05  # the grid the speed of the shortest turn is found on
 SCAN_STEP_M_S = 1.0  # the coarse scan for the fastest speed a range allows, refined by bisection
+# Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it up to
+# its 22 m/s cruise (measured over its banked samples at 8-24 m/s), so the L1 loop banks harder for the same
+# circle; faster, as it leaves a full-throttle takeoff at 28-30 m/s, at ~0.5 (0.50-0.58 at 24-34 m/s in
+# no_obstacle flown at 10 and at 22 m/s): the turn back over Home runs that much wider before it tightens.
+TURN_EFFICIENCY = 0.74
+TURN_EFFICIENCY_FAST = 0.5
+FAST_FROM_M_S, FAST_AT_M_S = 22.0, 30.0  # equivalent airspeed: TURN_EFFICIENCY up to the one, _FAST from the other
 
 
 @dataclass(frozen=True)
@@ -46,17 +53,39 @@ class Aircraft:
         return stall_bank_limit_deg(speed_m_s, self.airspeed_min_m_s, self.bank_limit_deg)
 
     def turn_radius_m(self, speed_m_s: float) -> float:
-        """The tightest turn it flies to a point (``flown_turn_radius_m``)."""
+        """The tightest turn it is asked to fly to a point (``flown_turn_radius_m``): the reflex's circle."""
         return flown_turn_radius_m(speed_m_s, self.bank_deg(speed_m_s), self.navl1_period_s, self.navl1_damping)
+
+    def circle_m(self, speed_m_s: float, tas_ratio: float = 1.0) -> float:
+        """The circle it settles on turning as hard as it is asked at airspeed ``speed_m_s`` (``tas_ratio`` times
+        that through the air): GUIDED's loiter round the circle of ``turn_radius_m``, flown by
+        ``AP_L1_Control::update_loiter``, which asks v^2 / (r + e) for the circle it is on (radius r + e) plus
+        Kx e, Kx = (2 pi / NAVL1_PERIOD)^2. An airframe that turns at k of the coordinated rate needs
+        v^2 / (k (r + e)) to hold a circle, so it drifts out until Kx e makes up the rest: (r + e) e Kx =
+        v^2 (1 / k - 1); never tighter than the bank it may fly gives. Flown on SITL's plane (asked 17.7, 22.1,
+        25.4 and 28.6 m at 11.1, 14, 16 and 18 m/s): 27.2, 35.3, 40.1 and 45.1 m."""
+        v = speed_m_s * tas_ratio
+        r = self.turn_radius_m(speed_m_s)
+        k = turn_efficiency(speed_m_s)
+        kx = (2.0 * math.pi / max(self.navl1_period_s, 1e-3)) ** 2
+        settled = 0.5 * (r + math.sqrt(r * r + 4.0 * v * v * (1.0 / k - 1.0) / kx))
+        bank = math.radians(self.bank_deg(speed_m_s))
+        banked = v * v / (k * G_M_S2 * math.tan(bank)) if bank > 0 else math.inf
+        return max(settled, banked)
 
     def avoid_distance_m(self, speed_m_s: float, clearance_m: float,
                          obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
+        """Sized on the circle asked: an obstacle of a few metres is passed some 50 degrees into the turn, before
+        it has drifted out to ``circle_m`` (SITL's plane at 11 m/s passes a tower seen 38 m ahead by 14.1 m, this
+        says 14.8; on the settled circle it would say 9.9)."""
         return avoid_distance_m(speed_m_s, self.bank_deg(speed_m_s), clearance_m, obstacle_radius_m,
                                 radius_m=self.turn_radius_m(speed_m_s))
 
-    def wall_distance_m(self, speed_m_s: float, clearance_m: float) -> float:
-        return wall_distance_m(speed_m_s, self.bank_deg(speed_m_s), clearance_m,
-                               radius_m=self.turn_radius_m(speed_m_s))
+    def wall_distance_m(self, speed_m_s: float, clearance_m: float, tas_ratio: float = 1.0) -> float:
+        """Sized on the circle settled on: a face met square on is passed a quarter turn in, which SITL's plane at
+        11.1 m/s flies 34-35 m on from the command (27.2 m circle), where the circle asked would say 27 m."""
+        return wall_distance_m(speed_m_s * tas_ratio, self.bank_deg(speed_m_s), clearance_m,
+                               radius_m=self.circle_m(speed_m_s, tas_ratio))
 
     def max_speed_for_range(self, range_m: float, clearance_m: float,
                             obstacle_radius_m: float = ASSUMED_OBSTACLE_RADIUS_M) -> float:
@@ -68,6 +97,14 @@ class Aircraft:
         lo, hi = self.airspeed_min_m_s, max(self.airspeed_min_m_s, self.airspeed_cruise_m_s)
         grid = [lo + i * SPEED_STEP_M_S for i in range(int((hi - lo) / SPEED_STEP_M_S) + 1)]
         return min(grid, key=lambda v: (round(self.avoid_distance_m(v, clearance_m, obstacle_radius_m), 6), v))
+
+
+def turn_efficiency(airspeed_m_s: float) -> float:
+    """The fraction of the coordinated turn rate SITL's plane turns at, at this equivalent airspeed."""
+    if airspeed_m_s <= FAST_FROM_M_S:
+        return TURN_EFFICIENCY
+    x = (airspeed_m_s - FAST_FROM_M_S) / (FAST_AT_M_S - FAST_FROM_M_S)
+    return TURN_EFFICIENCY + (TURN_EFFICIENCY_FAST - TURN_EFFICIENCY) * max(0.0, min(1.0, x))
 
 
 def stall_bank_limit_deg(airspeed_m_s: float, airspeed_min_m_s: float, bank_limit_deg: float) -> float:
@@ -157,6 +194,7 @@ class SpeedPlan:
     allowed_m_s: float  # the fastest at which an obstacle first seen at range_m can be turned from
     target_m_s: float | None  # airspeed to fly instead of cruise (never below the aircraft's minimum)
     tightest_m_s: float = 0.0  # the airspeed of the shortest turn: no limit goes below it
+    tas_ratio: float = 1.0  # true over equivalent airspeed where it flies: its turns are flown at the true airspeed
 
     @property
     def cruise_m_s(self) -> float:
@@ -187,7 +225,7 @@ class SpeedPlan:
     def wall_needs_m(self) -> float:
         """How far ahead a face met square on must be seen at the flown speed (a wall is not what the plan's
         speed is sized for: one return says nothing of its width)."""
-        return self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m)
+        return self.aircraft.wall_distance_m(self.flown_m_s, self.clearance_m, self.tas_ratio)
 
     @property
     def wall_clearance_m(self) -> float:
@@ -221,8 +259,11 @@ class SpeedPlan:
         return f"{head}: {speed}; {wall}"
 
 
-def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedPlan:
-    """How fast to fly so the sensor's range is enough to turn away from what it sees."""
+def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float, tas_ratio: float = 1.0) -> SpeedPlan:
+    """How fast to fly so the sensor's range is enough to turn away from what it sees. The speed is sized on the
+    head-on formula at the airspeed, as it was checked on SITL's towers (14.1 m flown where it says 14.8); what a
+    wall would leave (``wall_needs_m``) on the circle flown ``tas_ratio`` times faster through the air
+    (``flight_model.eas2tas`` where it flies)."""
     allowed = aircraft.max_speed_for_range(range_m, clearance_m)
     tightest = aircraft.tightest_speed_m_s(clearance_m)
     target = None
@@ -230,4 +271,4 @@ def speed_plan(aircraft: Aircraft, range_m: float, clearance_m: float) -> SpeedP
         # 0.1 m/s, rounded down; where no speed from AIRSPEED_MIN up is protected, the one whose turn is shortest
         fits = allowed >= aircraft.airspeed_min_m_s
         target = max(aircraft.airspeed_min_m_s, math.floor((allowed if fits else tightest) * 10.0) / 10.0)
-    return SpeedPlan(aircraft, range_m, clearance_m, allowed, target, tightest)
+    return SpeedPlan(aircraft, range_m, clearance_m, allowed, target, tightest, tas_ratio)

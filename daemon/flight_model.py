@@ -13,7 +13,12 @@ import math
 import random
 from dataclasses import dataclass
 
-from pathguard.aircraft import stall_bank_limit_deg
+from pathguard.aircraft import (  # noqa: F401 (the turn efficiency is the model's too)
+    TURN_EFFICIENCY,
+    TURN_EFFICIENCY_FAST,
+    stall_bank_limit_deg,
+    turn_efficiency,
+)
 
 G_M_S2 = 9.80665
 ROLL_RATE_MAX_RAD_S = math.radians(90.0)
@@ -28,12 +33,6 @@ LANDED_DECEL_M_S2 = 3.0
 # back. Fitted to no_obstacle's climb-out (cruise 10 m/s) by distance past 10 m: 20.0, 18.0 and 14.8 m/s at 100,
 # 150 and 200 m, against SITL's 21.7, 16.0 and 14.9
 TECS_TAKEOFF_DECEL_M_S2 = 1.2
-# Of the coordinated turn rate g tan(bank) / V that the bank gives: SITL's plane turns at ~0.74 of it up to
-# its 22 m/s cruise (measured over its banked samples at 8-24 m/s), so the L1 loop banks harder for the same
-# circle; faster, as it leaves a full-throttle takeoff at 28-30 m/s, at ~0.5 (0.50-0.58 at 24-34 m/s in
-# no_obstacle flown at 10 and at 22 m/s): the turn back over Home runs that much wider before it tightens.
-TURN_EFFICIENCY = 0.74
-TURN_EFFICIENCY_FAST = 0.5
 # SITL's air is this much warmer than ISA where its Home is (~640 m): its plane flies 1.062 times AIRSPEED_CRUISE
 # over the ground with no wind (gs 10.62 at 10.0 m/s, three stretches of left_turn), ISA's thinning alone gives 1.031.
 SITL_WARMER_K = 17.0
@@ -41,7 +40,6 @@ SITL_WARMER_K = 17.0
 # over the climb scenario's wall with TECS_CLMB_MAX 5, shedding ~1 m/s of airspeed), ~8 m/s at 27 m/s (the
 # full-throttle takeoff climb); in between as a line through the two.
 AIRFRAME_CLIMB = ((10.0, 2.2), (27.0, 8.0))
-FAST_FROM_M_S, FAST_AT_M_S = 22.0, 30.0  # equivalent airspeed: TURN_EFFICIENCY up to the one, _FAST from the other
 DEAD_ASTERN = 1e-9  # |sin| of the angle off astern within which a target counts as dead astern
 SIN_45 = math.sqrt(0.5)  # AP_L1_Control: the capture angle's and the fly-back cone's limit
 INDECISION_RAD = 0.9 * math.pi
@@ -169,14 +167,6 @@ def airframe_climb(airspeed_m_s: float) -> float:
     """The climb rate SITL's airframe manages at this equivalent airspeed (AIRFRAME_CLIMB, at least 0.5 m/s)."""
     (v0, c0), (v1, c1) = AIRFRAME_CLIMB
     return max(0.5, c0 + (airspeed_m_s - v0) * (c1 - c0) / (v1 - v0))
-
-
-def turn_efficiency(airspeed_m_s: float) -> float:
-    """The fraction of the coordinated turn rate SITL's plane turns at, at this equivalent airspeed."""
-    if airspeed_m_s <= FAST_FROM_M_S:
-        return TURN_EFFICIENCY
-    x = (airspeed_m_s - FAST_FROM_M_S) / (FAST_AT_M_S - FAST_FROM_M_S)
-    return TURN_EFFICIENCY + (TURN_EFFICIENCY_FAST - TURN_EFFICIENCY) * max(0.0, min(1.0, x))
 
 
 def _step_ground(state: AircraftState, demand: Demand, limits: Limits, dt: float) -> None:

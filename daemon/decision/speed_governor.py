@@ -24,6 +24,7 @@ from typing import Any
 
 from pathguard.aircraft import SpeedPlan, speed_plan
 from pathguard.ardupilot import TKOFF_THROTTLE_RANGE
+from pathguard.flight_model import eas2tas
 from pathguard.link.errors import LinkError
 from pathguard.link.state import PlaneMode, mode_name
 from pathguard.logs import get_logger
@@ -48,8 +49,10 @@ class SpeedGovernor:
         self.vehicle = vehicle
         self.events = events
         self.speedup = speedup  # flight seconds per wall second (a simulator run faster than real time)
+        frame = getattr(vehicle, "frame", None)  # where it flies: its turns at the true airspeed there
+        tas = eas2tas(frame.alt_m + cfg.mission.cruise_alt_m) if frame is not None else 1.0
         self.plan: SpeedPlan = speed_plan(vehicle.aircraft, cfg.lidar.max_range_m * USABLE_RANGE,
-                                          cfg.avoidance.safety_radius_m)
+                                          cfg.avoidance.safety_radius_m, tas)
         self.tailwind_m_s = 0.0
         self.still_air_m_s = DEADBAND_M_S  # a tailwind estimate below this is still air (grows with the airspeed)
         self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)

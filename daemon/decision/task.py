@@ -811,6 +811,7 @@ class DecisionTask:
                 self.events.emit("reflex_failed", epoch=epoch, error=str(exc))
             self.events.emit("reroute", epoch=epoch, side=rr.side, next_tp=self.labels[remaining[rr.next_tp]]
                              if remaining else None, temporary=[[round(v, 1) for v in p] for p in rr.temporary_xy],
+                             hard_turn=circle is not None,
                              **({"flown_margin_m": {k: round(v, 1) for k, v in flown.items()}} if flown else {}))
             # Tactical: the NN route's first legs (the detour and the TP it commits to, then Home), a
             # short mission that ArduPlane takes in a few 50 Hz loops, verified and flown in AUTO; the

@@ -32,7 +32,7 @@ async def test_figure6_diverts_to_tp11_and_flies_the_loop_reversed(tmp_path):
     flown_ok(summary)
     assert [f"TP{i}" for i in range(11, 0, -1)] == summary["tps_visited"]
     reroute = h.of_kind("reroute")[0]
-    assert "TP11" == reroute["next_tp"]
+    assert ("TP11", True) == (reroute["next_tp"], reroute["hard_turn"])  # nothing else near: the hard turn flies
     decision = h.of_kind("decision")[0]
     assert (6, "00001", True) == (decision["case"], decision["bits"], decision["nn_side"])
     assert summary["replans"] >= 1
@@ -80,12 +80,15 @@ async def test_no_obstacle_flies_the_planned_route_unchanged(tmp_path):
 @pytest.mark.parametrize(("name", "bits", "decision"), [("left_turn", "01001", "left"),
                                                        ("right_turn", "10001", "right")])
 async def test_one_side_blocked_turns_to_the_other(tmp_path, name, bits, decision):
-    """With one side blocked Table 1 turns to the clear side, and the reroute goes that way."""
+    """With one side blocked Table 1 turns to the clear side, and the reroute goes that way: by a GUIDED
+    reposition to the temporary TP, not the hard turn's circle, which a stopped daemon would leave the aircraft
+    flying round into the wall its side beam sees (``reroute`` ``hard_turn``)."""
     summary, h = await fly(name, tmp_path)
     flown_ok(summary)
     first = h.of_kind("decision")[0]
     assert (bits, decision) == (first["bits"], first["decision"])
-    assert decision == h.of_kind("reroute")[0]["side"]
+    reroute = h.of_kind("reroute")[0]
+    assert (decision, False) == (reroute["side"], reroute["hard_turn"])
 
 
 async def test_climb_over_a_wide_low_obstacle(tmp_path):

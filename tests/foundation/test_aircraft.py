@@ -139,3 +139,24 @@ def test_stall_prevention_makes_the_tightest_turn_faster_than_the_minimum_airspe
     plan = speed_plan(sitl, 38.0, 15.0)
     assert plan.target_m_s is not None and 10.5 < plan.tightest_m_s <= plan.target_m_s < 12.0
     assert sitl.avoid_distance_m(plan.target_m_s, 15.0) <= 38.0 < sitl.avoid_distance_m(10.0 + 0.5, 15.0)
+
+
+@pytest.mark.parametrize(("airspeed", "asked", "flown"), [(11.1, 17.7, 27.2), (14.0, 22.1, 35.3), (16.0, 25.4, 40.1),
+                                                          (18.0, 28.6, 45.1)])
+def test_the_circle_settled_on_is_the_one_arduplanes_loiter_flies(airspeed, asked, flown):
+    """SITL's plane (ROLL_LIMIT_DEG 65, AIRSPEED_MIN 10, NAVL1_PERIOD 15) flown straight and level at each airspeed,
+    then sent a DO_REPOSITION to the centre of the circle asked, tangent to its course (the reflex's hard turn), at
+    1.06 times the airspeed through the air: it settles on 27.2-45.1 m, 1.5 times the circle asked, banking less than
+    it may (35 of 35 degrees at 11.1 m/s, 40 of 59 at 14), and a wall met square on is passed 34-35 m on from the
+    command at 11.1 m/s, not the 27 m the circle asked gives. ``circle_m`` is within 1 m of each."""
+    from pathguard.aircraft import Aircraft
+    from pathguard.flight_model import SITL_WARMER_K, eas2tas
+
+    sitl = Aircraft(65.0, 22.0, 10.0, 30.0, 15.0, 0.75)
+    tas = eas2tas(634.0, SITL_WARMER_K)
+    assert asked == pytest.approx(sitl.turn_radius_m(airspeed), abs=0.3)
+    assert flown == pytest.approx(sitl.circle_m(airspeed, tas), abs=1.0)
+    # a quarter turn from the reading: the reaction, then the circle settled on (SITL: 35.2 m from the command at
+    # 1x, 2.4 m more for the 0.2 s from the reading)
+    if airspeed == 11.1:
+        assert 35.2 + 2.4 == pytest.approx(sitl.wall_distance_m(airspeed, 0.0, tas), abs=1.5)

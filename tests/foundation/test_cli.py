@@ -50,7 +50,8 @@ def test_check_config_json(repo):
 
 def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
     """The paper's 10 m/s aircraft is safe with a 40 m LIDAR; SITL's 22 m/s plane is flown at 11.1 m/s, where
-    stall prevention leaves it more bank than at its 10 m/s minimum; a shorter sensor cannot protect it."""
+    stall prevention leaves it more bank than at its 10 m/s minimum, and a wall met square on is passed by 2 m (its
+    loiter settles on 27 m where 17.7 m is asked); a shorter sensor cannot protect it."""
     out = run_cli("check-config", "--json")
     plan = json.loads(out.stdout)["speed_plan"]
     assert (None, True) == (plan["target_m_s"], plan["protected"])
@@ -59,8 +60,8 @@ def test_check_config_says_what_speed_the_sensor_allows(tmp_path):
                     "navl1_period_s = 15.0\n")
     text = run_cli("check-config", str(fast)).stdout
     assert ("at 22 m/s with 65 deg bank and NAVL1_PERIOD 15 s (turns of 35 m) a head-on obstacle needs 67 m to "
-            "pass by 15 m; the sensor gives 38 m: flying at 11.1 m/s; a wall met square on needs 41 m at 11.1 m/s: "
-            "passed by 12 m") in text
+            "pass by 15 m; the sensor gives 38 m: flying at 11.1 m/s; a wall met square on needs 51 m at 11.1 m/s: "
+            "passed by 2 m") in text
     short = tmp_path / "short.toml"
     short.write_text(fast.read_text() + "[lidar]\nmax_range_m = 34.0\n")
     assert ("the sensor gives 32.3 m: even 11 m/s, the speed of its shortest turn, needs 38 m; flying at it"
