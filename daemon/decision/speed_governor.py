@@ -54,6 +54,8 @@ class SpeedGovernor:
         self.plan: SpeedPlan = speed_plan(vehicle.aircraft, cfg.lidar.max_range_m * USABLE_RANGE,
                                           cfg.avoidance.safety_radius_m, tas)
         self.tailwind_m_s = 0.0
+        self._along_m_s = 0.0  # groundspeed less true airspeed, averaged: the tailwind while no wind is known
+        self.wind_en: tuple[float, float] | None = None  # the wind, averaged over level flight (m/s east, north)
         self.still_air_m_s = DEADBAND_M_S  # a tailwind estimate below this is still air (grows with the airspeed)
         self.limit_m_s: float | None = None  # in force since the mode was entered (None: cruise)
         self._applied_mode: int | None = None  # the mode in which the limit was last accepted
@@ -99,8 +101,13 @@ class SpeedGovernor:
         return None if base >= p.cruise_m_s - 1e-6 else round(base, 1)
 
     def observe(self, s: Any) -> None:
-        """Fold one telemetry snapshot's tailwind (groundspeed less true airspeed: ArduPlane reports the
-        equivalent one, so it is scaled for the height flown, ISA) into the estimate."""
+        """Fold one telemetry snapshot into the wind estimate and tell the tailwind along the course now. The
+        wind is the ground velocity less the air's along the nose (``VehicleState.wind_en``, level flight only),
+        averaged; its component along the course is the tailwind, so a turn onto a downwind leg lowers the limit
+        as the course comes round, not seconds later as a tailwind averaged along the track would (bench avoid
+        seed 14: a low building met at 12.5 m/s over the ground just after such a turn, the limit still the
+        upwind leg's cruise). Until a level snapshot tells the wind: groundspeed less true airspeed (ArduPlane
+        reports the equivalent one, so it is scaled for the height flown, ISA), averaged."""
         if not (math.isfinite(s.groundspeed_m_s) and math.isfinite(s.airspeed_m_s)) \
                 or s.airspeed_m_s < 0.5 * self.plan.aircraft.airspeed_min_m_s:
             return  # on the ground, or no airspeed: nothing to learn
@@ -109,14 +116,27 @@ class SpeedGovernor:
         weight = 1.0 if self._seen_t is None else 1.0 - math.exp(
             -max(0.0, s.t_monotonic - self._seen_t) * self.speedup / TAILWIND_TAU_S)
         self._seen_t = s.t_monotonic
-        self.tailwind_m_s += weight * (s.groundspeed_m_s - tas - self.tailwind_m_s)
+        self._along_m_s += weight * (s.groundspeed_m_s - tas - self._along_m_s)
+        wind = s.wind_en(tas / s.airspeed_m_s) if hasattr(s, "wind_en") else None
+        if wind is not None:
+            w = 1.0 if self.wind_en is None else weight
+            self.wind_en = (self.wind_en[0] + w * (wind[0] - self.wind_en[0]),
+                            self.wind_en[1] + w * (wind[1] - self.wind_en[1])) if self.wind_en else wind
+        course = math.radians(s.course_deg) if math.isfinite(getattr(s, "course_deg", math.nan)) else None
+        if self.wind_en is not None and course is not None:
+            self.tailwind_m_s = self.wind_en[0] * math.sin(course) + self.wind_en[1] * math.cos(course)
+        else:
+            self.tailwind_m_s = self._along_m_s
 
     def _changes(self, want: float | None) -> bool:
         """Is ``want`` worth sending over the limit in force? Lower at once (the tailwind grew); higher only
-        by two steps or more, so a limit at a step's edge does not go back and forth with the gusts."""
+        by two steps or more, so a limit at a step's edge does not go back and forth with the gusts; back to
+        the plan's own speed whenever no tailwind is told (a turn's course sweeping past downwind left 9.5 of
+        a 10 m/s cruise in force on a leg flown into the wind)."""
         now = self.plan.cruise_m_s if self.limit_m_s is None else self.limit_m_s
         new = self.plan.cruise_m_s if want is None else want
-        return new < now - 1e-6 or new >= now + 2 * STEP_M_S - 1e-6
+        calm = self.tailwind_m_s < self.still_air_m_s and want == self.limit_for(0.0)
+        return new < now - 1e-6 or new >= now + 2 * STEP_M_S - 1e-6 or (calm and abs(new - now) > 1e-6)
 
     async def run(self) -> None:
         async for s in self.vehicle.states():

@@ -77,3 +77,37 @@ def test_a_tailwind_never_slows_the_aircraft_below_the_speed_of_its_shortest_tur
     assert 11.0 <= g.plan.tightest_m_s <= g.plan.target_m_s == g.limit_for(0.0)
     assert g.limit_for(3.0) >= g.plan.tightest_m_s > aircraft.airspeed_min_m_s  # not 10 m/s (checked: without
     # the floor the 3 m/s behind takes it there)
+
+
+def test_a_turn_onto_a_downwind_leg_lowers_the_limit_as_the_course_comes_round():
+    """4 m/s of wind toward the east, flown north crabbed into it (10 m/s through the air, 9.2 over the ground):
+    no tailwind, cruise. Turned onto an eastbound leg, the first snapshot (banked, so it tells no wind of its
+    own) has the 4 m/s behind it and the limit goes down at once; groundspeed less airspeed averaged along the
+    track, as the tailwind was taken before, still said a headwind after it (bench avoid seed 14 met a low building
+    at 12.5 m/s over the ground seconds after such a turn, with cruise still asked)."""
+    import math
+
+    g = governor(Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=10.0, airspeed_min_m_s=7.0, navl1_period_s=15.0),
+                 speedup=10.0)
+    crab = -math.degrees(math.asin(0.4))
+    for k in range(300):  # 30 flight seconds
+        g.observe(VehicleState(t_monotonic=k * 0.01, groundspeed_m_s=math.sqrt(84.0), airspeed_m_s=10.0,
+                               course_deg=0.0, heading_deg=crab % 360.0, roll_deg=0.0, alt_amsl_m=0.0))
+    assert g.wind_en == pytest.approx((4.0, 0.0), abs=0.01)
+    assert g.tailwind_m_s == pytest.approx(0.0, abs=0.01) and g.limit_for(g.tailwind_m_s) is None
+    g.observe(VehicleState(t_monotonic=3.01, groundspeed_m_s=14.0, airspeed_m_s=10.0, course_deg=90.0,
+                           heading_deg=80.0, roll_deg=30.0, alt_amsl_m=0.0))
+    assert g.tailwind_m_s == pytest.approx(4.0, abs=0.01)
+    assert g.limit_for(g.tailwind_m_s) is not None and g.limit_for(g.tailwind_m_s) <= 7.5
+    assert g._along_m_s < 0.2  # what the track's average alone would have said
+
+
+def test_cruise_comes_back_whenever_no_tailwind_is_told():
+    """A limit only one step under cruise (a turn's course sweeping past downwind, 9.5 of 10 m/s) is not raised by
+    the two-step rule that keeps gusts from toggling it; into wind, or in still air, the plan's speed comes back."""
+    g = governor(Aircraft(bank_limit_deg=45.0, airspeed_cruise_m_s=10.0, airspeed_min_m_s=7.0, navl1_period_s=15.0))
+    g.limit_m_s = 9.5
+    g.tailwind_m_s = 0.3  # under still air's 0.5 m/s
+    assert g.limit_for(g.tailwind_m_s) is None and g._changes(None)
+    g.limit_m_s, g.tailwind_m_s = 9.0, 0.6  # a tailwind told: one step up waits for the next (the step rule)
+    assert 9.5 == g.limit_for(g.tailwind_m_s) and not g._changes(9.5)
