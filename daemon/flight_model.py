@@ -13,12 +13,7 @@ import math
 import random
 from dataclasses import dataclass
 
-from pathguard.aircraft import (  # noqa: F401 (the turn efficiency is the model's too)
-    TURN_EFFICIENCY,
-    TURN_EFFICIENCY_FAST,
-    stall_bank_limit_deg,
-    turn_efficiency,
-)
+from pathguard.aircraft import stall_bank_limit_deg, turn_efficiency
 
 G_M_S2 = 9.80665
 ROLL_RATE_MAX_RAD_S = math.radians(90.0)

@@ -117,13 +117,12 @@ class SpeedGovernor:
             -max(0.0, s.t_monotonic - self._seen_t) * self.speedup / TAILWIND_TAU_S)
         self._seen_t = s.t_monotonic
         self._along_m_s += weight * (s.groundspeed_m_s - tas - self._along_m_s)
-        wind = s.wind_en(tas / s.airspeed_m_s) if hasattr(s, "wind_en") else None
+        wind = s.wind_en(tas / s.airspeed_m_s)
         if wind is not None:
-            w = 1.0 if self.wind_en is None else weight
-            self.wind_en = (self.wind_en[0] + w * (wind[0] - self.wind_en[0]),
-                            self.wind_en[1] + w * (wind[1] - self.wind_en[1])) if self.wind_en else wind
-        course = math.radians(s.course_deg) if math.isfinite(getattr(s, "course_deg", math.nan)) else None
-        if self.wind_en is not None and course is not None:
+            was = self.wind_en or wind
+            self.wind_en = (was[0] + weight * (wind[0] - was[0]), was[1] + weight * (wind[1] - was[1]))
+        if self.wind_en is not None and math.isfinite(s.course_deg):
+            course = math.radians(s.course_deg)
             self.tailwind_m_s = self.wind_en[0] * math.sin(course) + self.wind_en[1] * math.cos(course)
         else:
             self.tailwind_m_s = self._along_m_s
@@ -135,7 +134,7 @@ class SpeedGovernor:
         a 10 m/s cruise in force on a leg flown into the wind)."""
         now = self.plan.cruise_m_s if self.limit_m_s is None else self.limit_m_s
         new = self.plan.cruise_m_s if want is None else want
-        calm = self.tailwind_m_s < self.still_air_m_s and want == self.limit_for(0.0)
+        calm = self.tailwind_m_s < self.still_air_m_s  # ``want`` is then the plan's own speed (``limit_for``)
         return new < now - 1e-6 or new >= now + 2 * STEP_M_S - 1e-6 or (calm and abs(new - now) > 1e-6)
 
     async def run(self) -> None:

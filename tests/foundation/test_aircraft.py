@@ -97,9 +97,8 @@ def test_the_l1_guidance_widens_the_turn_of_a_fast_aircraft():
 def test_the_simulated_guidance_flies_the_l1_circle():
     """The built-in simulator's L1 steering, a carrot always 90 degrees off, asks for the circle T v / (4 pi zeta);
     its plane, turning at TURN_EFFICIENCY of the coordinated rate (as SITL's does), flies it 1/k as wide."""
-    from pathguard.aircraft import l1_turn_radius_m
+    from pathguard.aircraft import TURN_EFFICIENCY, l1_turn_radius_m
     from pathguard.flight_model import (
-        TURN_EFFICIENCY,
         AircraftState,
         Demand,
         Limits,

@@ -109,7 +109,7 @@ async def test_mission_upload_download_and_auto_flight():
     path = [(0.0, 0.0), *LEGS_EN]
     worst = max(min(cross_track_m(p, a, b) for a, b in itertools.pairwise(path)) for p in en)
     # The corner at (0, 300) comes 180 m after the full-throttle takeoff, at ~28 m/s: at 45 degrees and
-    # SITL's turn efficiency (flight_model.TURN_EFFICIENCY) a turn of ~110 m, after which the leg on is
+    # SITL's turn efficiency (aircraft.TURN_EFFICIENCY) a turn of ~110 m, after which the leg on is
     # closed at AP_L1_Control's 45 degrees (75-77 m off at the widest); a wrong-way turn or a loop is > 200 m.
     assert worst < 100.0, f"left the planned legs by {worst:.1f} m"
     assert 100 < len(en)  # streams are capped at 50 Hz of wall time

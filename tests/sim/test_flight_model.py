@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from pathguard import aircraft
 from pathguard import flight_model as flight
 from pathguard.flight_model import AircraftState, Demand, Limits, Wind
 from pathguard.geodesy import LocalFrame
@@ -41,7 +42,7 @@ def test_turn_radius_matches_bank(speed, bank_deg):
     for _ in range(3000):
         flight.step(st, demand, LIMITS, (0.0, 0.0), 0.02)
         pts.append((st.e_m, st.n_m))
-    expected = speed**2 / (flight.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(bank_deg)))
+    expected = speed**2 / (aircraft.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(bank_deg)))
     assert round(expected, 2) == round(circle_radius(np.array(pts)), 2)
 
 
@@ -80,7 +81,7 @@ def test_fbwa_full_roll_override_turns_at_the_bank_limit():
         if k > 1000:
             pts.append((v.state.e_m, v.state.n_m))
     true_speed = 10.0 * flight.eas2tas(v.frame.alt_m + 100.0, flight.SITL_WARMER_K)  # ArduPlane holds EAS
-    expected = true_speed**2 / (flight.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(45.0)))
+    expected = true_speed**2 / (aircraft.TURN_EFFICIENCY * flight.G_M_S2 * math.tan(math.radians(45.0)))
     assert round(expected, 1) == round(circle_radius(np.array(pts)), 1)
 
 
@@ -179,9 +180,10 @@ def test_flown_straight_at_a_waypoint_the_track_does_not_come_back_to_the_first_
 def test_the_turn_is_wider_at_the_speed_a_takeoff_ends_at_and_a_bank_slows_the_aircraft():
     """SITL's plane turns at 0.74 of the coordinated rate up to 22 m/s and at 0.5 from 30 m/s; slowing down,
     a 45-degree bank sheds airspeed twice as fast as level flight (the load factor squared)."""
-    assert flight.turn_efficiency(10.0) == flight.turn_efficiency(22.0) == flight.TURN_EFFICIENCY
-    assert flight.turn_efficiency(26.0) == pytest.approx((flight.TURN_EFFICIENCY + flight.TURN_EFFICIENCY_FAST) / 2)
-    assert flight.turn_efficiency(34.0) == flight.TURN_EFFICIENCY_FAST
+    assert aircraft.turn_efficiency(10.0) == aircraft.turn_efficiency(22.0) == aircraft.TURN_EFFICIENCY
+    assert aircraft.turn_efficiency(26.0) == pytest.approx(
+        (aircraft.TURN_EFFICIENCY + aircraft.TURN_EFFICIENCY_FAST) / 2)
+    assert aircraft.turn_efficiency(34.0) == aircraft.TURN_EFFICIENCY_FAST
     slowed = {}
     for bank in (0.0, 45.0):
         st = airborne(28.0)
@@ -245,7 +247,7 @@ def test_a_reposition_circles_the_point_at_the_radius_it_asks_for():
     loiter asks V^2/r plus a PD term of the radial error; a plane that turns at TURN_EFFICIENCY of the
     coordinated rate settles where the PD makes up the rest: r = (R + sqrt(R^2 + 4 (1 - k) V^2 / (k w^2))) / 2,
     w = 2 pi / NAVL1_PERIOD (a 25 m circle at 10 m/s: ~33 m)."""
-    from pathguard.flight_model import turn_efficiency
+    from pathguard.aircraft import turn_efficiency
 
     def settled(radius: float, v: Vehicle) -> float:
         k, w = turn_efficiency(v.state.airspeed_m_s), 2 * math.pi / v.params["NAVL1_PERIOD"]
